@@ -1,0 +1,42 @@
+"""Ground truth: the signal field and the source (only sitl_stub/ and the simulators know it)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from swarm_mission.config import WorldConfig
+
+
+class SignalField:
+    """f(x) = Σ_i a_i · exp(−‖x − c_i‖² / w_i), vectorized over points of shape (..., 2)."""
+
+    def __init__(self, world: WorldConfig):
+        self.world = world
+        self.centers = np.array([p.center for p in world.peaks], dtype=float)
+        self.amplitudes = np.array([p.amplitude for p in world.peaks], dtype=float)
+        self.widths = np.array([p.width for p in world.peaks], dtype=float)
+
+    def __call__(self, points) -> np.ndarray:
+        pts = np.asarray(points, dtype=float)
+        d2 = ((pts[..., None, :] - self.centers) ** 2).sum(-1)
+        return (self.amplitudes * np.exp(-d2 / self.widths)).sum(-1)
+
+    def grid(self, n: int = 100) -> tuple[np.ndarray, np.ndarray]:
+        """A uniform n×n grid of the arena (cell centres) and the field there: (points (n*n, 2), values)."""
+        (x0, x1), (y0, y1) = self.world.arena
+        xs = x0 + (np.arange(n) + 0.5) * (x1 - x0) / n
+        ys = y0 + (np.arange(n) + 0.5) * (y1 - y0) / n
+        gx, gy = np.meshgrid(xs, ys)
+        pts = np.column_stack([gx.ravel(), gy.ravel()])
+        return pts, self(pts)
+
+    def sample(self, point, rng: np.random.Generator) -> float:
+        """A noisy sensor reading at ``point`` (noise std = world.sensor_noise)."""
+        value = float(self(point))
+        if self.world.sensor_noise > 0:
+            value += float(rng.normal(0.0, self.world.sensor_noise))
+        return value
+
+    def within_detection(self, point) -> bool:
+        sx, sy = self.world.source
+        return (point[0] - sx) ** 2 + (point[1] - sy) ** 2 <= self.world.detection_radius**2

@@ -1,0 +1,229 @@
+"""The mission file's sections, as frozen dataclasses (documented key by key in docs/config.md)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Iterable, Literal
+
+from .agent import AgentSection
+from .loader import ConfigError, apply_overrides, build, read_toml
+from .sitl import SitlSection
+
+Point = tuple[float, float]
+VARIANTS = ("bayes-swarm", "sync", "explorative", "no-penalty", "exhaustive")
+Variant = Literal["bayes-swarm", "sync", "explorative", "no-penalty", "exhaustive"]
+
+
+@dataclass(frozen=True)
+class Peak:
+    """One isotropic Gaussian peak: amplitude * exp(-||x - center||^2 / width)."""
+
+    center: Point
+    amplitude: float
+    width: float
+
+    def _check(self):
+        if self.width <= 0:
+            yield "width", "must be > 0"
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """The simulated world both simulators read (ground truth: only sim/ and sitl_stub/ use it)."""
+
+    arena: tuple[Point, Point]
+    source: Point
+    detection_radius: float
+    peaks: tuple[Peak, ...]
+    start: Point | None = None
+    starts: tuple[Point, ...] | None = None
+    sensor_noise: float = 0.0
+
+    def _check(self):
+        (x0, x1), (y0, y1) = self.arena
+        if not (x0 < x1 and y0 < y1):
+            yield "arena", "must be [[x_min, x_max], [y_min, y_max]] with min < max"
+        if self.detection_radius <= 0:
+            yield "detection_radius", "must be > 0"
+        if self.sensor_noise < 0:
+            yield "sensor_noise", "must be >= 0"
+        if not self.peaks:
+            yield "peaks", "at least one [[world.peaks]] table is needed"
+        if self.start is None and self.starts is None:
+            yield "start", "give start = [x, y] or starts = [[x, y], ...]"
+        if not self.contains(self.source):
+            yield "source", "must lie inside the arena"
+        for i, p in enumerate(self.starts or ()):
+            if not self.contains(p):
+                yield f"starts[{i}]", "must lie inside the arena"
+        if self.start is not None and not self.contains(self.start):
+            yield "start", "must lie inside the arena"
+
+    def contains(self, p: Point) -> bool:
+        (x0, x1), (y0, y1) = self.arena
+        return x0 <= p[0] <= x1 and y0 <= p[1] <= y1
+
+    def start_of(self, robot_index: int) -> Point:
+        """Start of robot ``robot_index`` (0-based); ``starts`` wins over ``start``."""
+        if self.starts is not None:
+            return self.starts[robot_index % len(self.starts)]
+        assert self.start is not None
+        return self.start
+
+
+@dataclass(frozen=True)
+class MissionSection:
+    """Motion, sensing and timing of the search (the paper's V, T, T_max, sensor rate, Δθ)."""
+
+    speed: float  # V, m/s
+    horizon: float  # T, s: a leg is at most V*T
+    t_max: float  # T_max, s
+    robots: int = 5
+    sensor_rate: float = 1.0  # Hz, samples per second of travel
+    first_fan_deg: float = 360.0  # Δθ of takeFirstDecision
+    seed: int = 0
+
+    def _check(self):
+        for name in ("speed", "horizon", "t_max", "sensor_rate"):
+            if not getattr(self, name) > 0 or math.isinf(getattr(self, name)):
+                yield name, "must be a finite number > 0"
+        if self.robots < 1:
+            yield "robots", "must be >= 1"
+        if not 0 < self.first_fan_deg <= 360:
+            yield "first_fan_deg", "must be in (0, 360]"
+
+
+@dataclass(frozen=True)
+class PlannerSection:
+    """Acquisition parameters (L, M, β, N_max), the variant, and optimizer effort."""
+
+    lipschitz: float  # L of Eq. localPenalizer
+    max_signal: float = 1.0  # M of Eq. localPenalizer
+    beta: float = 50.0  # β of Eq. mainObjectiveFunc
+    n_max: int = 1000  # N_max of Algorithm 1
+    variant: Variant = "bayes-swarm"
+    optimizer_starts: int = 6  # local refinements after the dense candidate scan
+    optimizer_candidates: int = 400  # candidates scanned in the reachable disk
+    sigma_grid: int = 33  # σ grid per axis over the reachable disk (spline-interpolated)
+    hyper_maxiter: int = 30  # L-BFGS-B iterations per hyperparameter refit
+    pending_tolerance: float = 1e-4  # relative prior residual below which a pending point is redundant
+
+    def _check(self):
+        if self.lipschitz <= 0:
+            yield "lipschitz", "must be > 0"
+        if self.beta < 0:
+            yield "beta", "must be >= 0"
+        if self.n_max < 2:
+            yield "n_max", "must be >= 2"
+        if self.optimizer_starts < 1:
+            yield "optimizer_starts", "must be >= 1"
+        if self.optimizer_candidates < 8:
+            yield "optimizer_candidates", "must be >= 8"
+        if self.sigma_grid < 5:
+            yield "sigma_grid", "must be >= 5"
+        if not 0 <= self.pending_tolerance < 1:
+            yield "pending_tolerance", "must be in [0, 1)"
+
+
+@dataclass(frozen=True)
+class RadioSection:
+    """The swarm radio: range (true positions), loss probability, latency."""
+
+    range_m: float = math.inf
+    loss: float = 0.0
+    latency_s: float = 0.0
+
+    def _check(self):
+        if self.range_m <= 0:
+            yield "range_m", "must be > 0"
+        if not 0 <= self.loss <= 1:
+            yield "loss", "must be a probability in [0, 1]"
+        if self.latency_s < 0:
+            yield "latency_s", "must be >= 0"
+
+
+@dataclass(frozen=True)
+class FaultSpec:
+    """A fault injected by sitl_stub: kill, freeze, drop, deny_arm."""
+
+    kind: Literal["kill", "freeze", "drop", "deny_arm"]
+    vehicle: int  # sysid
+    at: float = 0.0  # sim seconds
+    duration: float | None = None
+    fraction: float | None = None
+
+    def _check(self):
+        if self.vehicle < 1 or self.vehicle > 255:
+            yield "vehicle", "must be a sysid in 1..255"
+        if self.at < 0:
+            yield "at", "must be >= 0"
+        if self.kind == "freeze" and self.duration is None:
+            yield "duration", "a freeze needs a duration"
+        if self.kind == "drop" and self.fraction is None:
+            yield "fraction", "a drop needs a fraction"
+        if self.fraction is not None and not 0 <= self.fraction <= 1:
+            yield "fraction", "must be in [0, 1]"
+        if self.duration is not None and self.duration <= 0:
+            yield "duration", "must be > 0"
+
+
+@dataclass(frozen=True)
+class GeoSection:
+    """The arena origin on Earth: the arena frame is a local tangent plane there (x east, y north)."""
+
+    origin_lat: float = -35.363261  # ArduPilot SITL's default site
+    origin_lon: float = 149.165230
+    origin_alt: float = 584.0  # m AMSL
+
+    def _check(self):
+        if not -90 <= self.origin_lat <= 90:
+            yield "origin_lat", "must be in [-90, 90]"
+        if not -180 <= self.origin_lon <= 180:
+            yield "origin_lon", "must be in [-180, 180]"
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    world: WorldConfig
+    mission: MissionSection
+    planner: PlannerSection
+    radio: RadioSection = field(default_factory=RadioSection)
+    geo: GeoSection = field(default_factory=GeoSection)
+    sitl: SitlSection = field(default_factory=SitlSection)
+    agent: AgentSection = field(default_factory=AgentSection)
+    faults: tuple[FaultSpec, ...] = ()
+    name: str = ""
+    source_path: str = ""
+
+    def _check(self):
+        if self.world.starts is not None and len(self.world.starts) < self.mission.robots:
+            yield "world.starts", f"has {len(self.world.starts)} entries for {self.mission.robots} robots"
+
+    @property
+    def t_idealized(self) -> float:
+        """Straight-line time from the (first) start to the source at V (scenarios.md)."""
+        sx, sy = self.world.start_of(0)
+        return math.hypot(self.world.source[0] - sx, self.world.source[1] - sy) / self.mission.speed
+
+
+def load_config(path: str | Path, overrides: Iterable[str] = ()) -> MissionConfig:
+    """Load and validate a mission TOML file, applying ``dotted.key=VALUE`` overrides."""
+    path = Path(path)
+    table = read_toml(path)
+    overrides = list(overrides)
+    if overrides:
+        table = apply_overrides(table, overrides)
+    table.setdefault("name", path.stem)
+    table["source_path"] = str(path)
+    return build(MissionConfig, table, source=str(path))
+
+
+def config_from_table(table: dict, source: str = "<table>") -> MissionConfig:
+    return build(MissionConfig, table, source=source)
+
+
+def with_values(config: MissionConfig, **sections) -> MissionConfig:
+    """A copy with whole sections replaced (e.g. with_values(cfg, mission=replace(cfg.mission, robots=10)))."""
+    return replace(config, **sections)
