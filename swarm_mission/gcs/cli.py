@@ -1,0 +1,56 @@
+"""The ``swarm-mission`` ground-station CLI.
+
+Each subcommand lives in its own module under ``swarm_mission.gcs.commands`` and exposes
+``register(subparsers)``, which adds a parser whose ``func(args) -> int`` runs it. User
+errors (bad config, unreachable vehicle) are one line on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+
+from swarm_mission.config import ConfigError
+
+from . import commands
+
+
+class UserError(Exception):
+    """A problem the user can fix (unreachable vehicle, bad argument): printed as one line."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="swarm-mission",
+        description="Bayes-Swarm drone-swarm source search over MAVLink: simulate, fly, monitor, reproduce.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
+        module = importlib.import_module(f"{commands.__name__}.{info.name}")
+        module.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except ConfigError as exc:
+        print(f"swarm-mission: config error: {exc}", file=sys.stderr)
+        return 2
+    except UserError as exc:
+        print(f"swarm-mission: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("swarm-mission: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""One module per ``swarm-mission`` subcommand; each defines ``register(subparsers)``."""
