@@ -17,6 +17,15 @@ class AgentSection:
     link_timeout_s: float = 5.0  # watchdog: autopilot silent this long -> failsafe
     on_link_loss: str = "hold"  # hold | rtl
     on_signal: str = "rtl"  # what SIGINT/SIGTERM does: rtl | land | none
+    command_retries: int = 2  # re-sends after a rejected / timed-out command, then the agent gives up
+    command_timeout_s: float = 3.0  # no COMMAND_ACK (or no effect) this long -> a timeout
+    planning_retries: int = 2  # re-runs after a failed planning step, then RTL
+    geofence_margin_m: float = 0.0  # waypoints stay this far inside the arena box
+    kf_accel_noise: float = 2.0  # white-noise acceleration spectral density, m²/s³ (manoeuvre slack)
+    kf_position_sigma_m: float = 1.0  # σ of a GLOBAL_POSITION_INT horizontal fix
+    kf_velocity_sigma_ms: float = 0.5  # σ of its velocity
+    kf_gate_probability: float = 0.9999  # chi-square gate: innovations beyond this quantile are outliers
+    kf_reset_after: int = 5  # consecutive rejected fixes before the filter re-initializes on the fix
 
     def _check(self):
         if self.altitude_min_m >= self.altitude_max_m:
@@ -29,3 +38,22 @@ class AgentSection:
             yield "on_signal", "must be 'rtl', 'land' or 'none'"
         if self.peer_timeout_s <= 0 or self.link_timeout_s <= 0:
             yield "peer_timeout_s", "timeouts must be > 0"
+        if self.command_retries < 0:
+            yield "command_retries", "must be >= 0"
+        if self.planning_retries < 0:
+            yield "planning_retries", "must be >= 0"
+        if self.command_timeout_s <= 0:
+            yield "command_timeout_s", "must be > 0"
+        if self.geofence_margin_m < 0:
+            yield "geofence_margin_m", "must be >= 0"
+        for name in ("kf_accel_noise", "kf_position_sigma_m", "kf_velocity_sigma_ms"):
+            if not getattr(self, name) > 0:
+                yield name, "must be > 0"
+        if not 0 < self.kf_gate_probability < 1:
+            yield "kf_gate_probability", "must be in (0, 1)"
+        if self.kf_reset_after < 1:
+            yield "kf_reset_after", "must be >= 1"
+
+    def altitude_of(self, sysid: int) -> float:
+        """The vehicle's own flight level (m above the arena origin), layered by sysid."""
+        return self.altitude_base_m + self.altitude_step_m * (sysid - 1)
