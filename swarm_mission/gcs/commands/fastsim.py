@@ -1,0 +1,57 @@
+"""``swarm-mission fastsim``: one mission in the fast (discrete-event, MAVLink-free) simulator."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from swarm_mission.config import VARIANTS, load_config
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "fastsim", help="run one mission in the fast simulator",
+        description="Run one Bayes-Swarm (or baseline) mission in the fast simulator; print a one-line summary.")
+    parser.add_argument("config", help="mission TOML file (e.g. configs/case1.toml)")
+    parser.add_argument("--robots", type=int, help="swarm size (overrides mission.robots)")
+    parser.add_argument("--variant", choices=VARIANTS, help="overrides planner.variant")
+    parser.add_argument("--seed", type=int, help="overrides mission.seed")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override any config key, VALUE in TOML syntax (repeatable)")
+    parser.add_argument("--json", dest="json_path", metavar="PATH", help="write the full result as JSON")
+    parser.add_argument("--mapping", choices=("swarm", "finder", "none"), default="swarm",
+                        help="whose models to score for δ at the end (default: every robot's)")
+    parser.add_argument("--no-paths", action="store_true", help="leave per-robot paths out of the JSON")
+    parser.set_defaults(func=run, observer_factory=None)
+
+
+def mission_overrides(args) -> list[str]:
+    overrides = list(args.overrides)
+    if args.robots is not None:
+        overrides.append(f"mission.robots={args.robots}")
+    if args.variant is not None:
+        overrides.append(f"planner.variant={args.variant}")
+    if args.seed is not None:
+        overrides.append(f"mission.seed={args.seed}")
+    return overrides
+
+
+def run(args: argparse.Namespace) -> int:
+    from swarm_mission.sim.engine import simulate
+
+    config = load_config(args.config, mission_overrides(args))
+    # Hook for a later --rrd PATH: a command option that sets observer_factory(args, config).
+    observer = args.observer_factory(args, config) if getattr(args, "observer_factory", None) else None
+    started = time.perf_counter()
+    result = simulate(config, observer=observer, clock=time.perf_counter, mapping=args.mapping)
+    result.wall_s = time.perf_counter() - started
+    print(f"{result.one_line()}; wall {result.wall_s:.1f} s")
+    if args.json_path:
+        path = Path(args.json_path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(result.to_dict(with_paths=not args.no_paths), indent=1))
+        print(f"wrote {path}", file=sys.stderr)
+    return 0

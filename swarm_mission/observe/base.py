@@ -1,0 +1,83 @@
+"""The observer protocol: what a simulator or agent reports at each event (Rerun implements it later).
+
+The fast simulator calls these methods in event order, with mission time in seconds. Every
+method has a no-op default in ``NullObserver``, so an observer implements only what it needs
+(subclass ``NullObserver``). Observers must not change what they are given.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol, runtime_checkable
+
+
+@runtime_checkable
+class MissionObserver(Protocol):
+    def on_mission_start(self, config: Any, n_robots: int, truth: Any) -> None:
+        """Once, before the first event. ``truth`` is the ground-truth field (simulation only) or None."""
+
+    def on_observation(self, robot: int, obs: Any) -> None:
+        """A sensor sample taken by ``robot`` (1-based): a ``swarm_mission.types.Observation``."""
+
+    def on_plan(self, robot: int, t: float, position: Any, plan: Any, leg: Any) -> None:
+        """``robot`` planned at ``t`` from ``position``: the planner's ``Plan`` and the leg it flies
+        (``swarm_mission.sim.geometry.Leg``: start, end, t_start, t_end)."""
+
+    def on_message(self, message: Any, receiver: int, t: float, outcome: str) -> None:
+        """A broadcast's fate at one receiver: outcome is 'delivered' (at ``t``), 'lost' or
+        'out_of_range' (decided at send time ``t``)."""
+
+    def on_found(self, robot: int, t: float, position: Any) -> None:
+        """``robot`` came within ε of the source at ``t`` (the mission ends)."""
+
+    def on_mission_end(self, result: Any) -> None:
+        """Once, with the mission's result (``swarm_mission.sim.result.MissionResult``)."""
+
+
+class NullObserver:
+    """Observes nothing; subclass it and override the events you care about."""
+
+    def on_mission_start(self, config: Any, n_robots: int, truth: Any) -> None:
+        pass
+
+    def on_observation(self, robot: int, obs: Any) -> None:
+        pass
+
+    def on_plan(self, robot: int, t: float, position: Any, plan: Any, leg: Any) -> None:
+        pass
+
+    def on_message(self, message: Any, receiver: int, t: float, outcome: str) -> None:
+        pass
+
+    def on_found(self, robot: int, t: float, position: Any) -> None:
+        pass
+
+    def on_mission_end(self, result: Any) -> None:
+        pass
+
+
+class RecordingObserver(NullObserver):
+    """Keeps every event as ``(name, args)`` in ``events``: for tests and debugging."""
+
+    def __init__(self):
+        self.events: list[tuple[str, tuple]] = []
+
+    def on_mission_start(self, config, n_robots, truth):
+        self.events.append(("mission_start", (config, n_robots, truth)))
+
+    def on_observation(self, robot, obs):
+        self.events.append(("observation", (robot, obs)))
+
+    def on_plan(self, robot, t, position, plan, leg):
+        self.events.append(("plan", (robot, t, position, plan, leg)))
+
+    def on_message(self, message, receiver, t, outcome):
+        self.events.append(("message", (message, receiver, t, outcome)))
+
+    def on_found(self, robot, t, position):
+        self.events.append(("found", (robot, t, position)))
+
+    def on_mission_end(self, result):
+        self.events.append(("mission_end", (result,)))
+
+    def of(self, name: str) -> list[tuple]:
+        return [args for kind, args in self.events if kind == name]

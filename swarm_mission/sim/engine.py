@@ -1,0 +1,379 @@
+"""The fast simulator: discrete-event, asynchronous Bayes-Swarm missions, no MAVLink.
+
+One mission, as the event loop sees it (times in mission seconds, all events on one heap):
+
+* ARRIVE(r, t): robot r reached its waypoint (t = 0: it is at its start). It takes the sensor
+  samples of the leg just flown, plans its next waypoint with the injected planner (which takes
+  no simulated time: it leaves at once, like the paper's asynchronous MATLAB simulation), and
+  broadcasts the observations of its last leg and its new leg to its peers.
+* DELIVER(msg, p, t): a broadcast reaches peer p, ``radio.latency_s`` after it was sent. With no
+  latency it is delivered inside the sender's ARRIVE, so a peer planning at the same instant
+  (simultaneous arrivals are handled in robot order) already knows it: the paper's "communication
+  in a sequence among robots".
+* FOUND(r, t): scheduled when a leg is planned if the leg enters the source's ε-disk: the exact
+  first time along the segment (``geometry.detection_time``), not only at waypoints.
+* END(T_max).
+
+Ties at one instant go FOUND, DELIVER, ARRIVE, END, then by robot index. Randomness comes only
+from generators spawned from ``SeedSequence(mission.seed)`` (per-robot planner and sensor
+streams, one radio stream), and wall time only from the ``clock`` handed to the planner, so a
+seed fixes the mission (planning-time figures aside).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, Protocol
+
+import numpy as np
+
+from sitl_stub.world import SignalField
+from swarm_mission.config import MissionConfig
+from swarm_mission.observe.base import MissionObserver, NullObserver
+from swarm_mission.planning.params import PlannerParams, params_from_config
+from swarm_mission.types import Observation, PeerPlan, Point
+
+from .exhaustive import LawnmowerPlanner
+from .geometry import Leg, detection_time, make_leg
+from .metrics import mapping_error, median, percentile, relative_completion_time
+from .result import MissionResult, RobotSummary
+
+FOUND, DELIVER, ARRIVE, END = 0, 1, 2, 3
+MAPPING_MODES = ("swarm", "finder", "none")
+GRID_SIZE = 100  # δ over a 100 × 100 grid of cell centres (10,000 points)
+
+
+class Model(Protocol):
+    def predict(self, points: np.ndarray) -> np.ndarray: ...
+
+
+PlannerFn = Callable[..., Any]  # plan_next_waypoint's signature; returns a Plan (or None: robot done)
+FitModelFn = Callable[..., Model]  # fit_model(X, y, params, warm_start=None) -> model with predict
+
+
+@dataclass(frozen=True)
+class PeerUpdate:
+    """A robot's broadcast after a planning instance: its last leg's samples and its new leg."""
+
+    sender: int
+    t_sent: float
+    X: np.ndarray  # (k, 2) sample locations
+    y: np.ndarray  # (k,) values
+    plan: PeerPlan
+
+
+class Knowledge:
+    """A robot's growing observation set (own + received), as amortised-append numpy buffers."""
+
+    def __init__(self, capacity: int = 256):
+        self._X = np.empty((capacity, 2))
+        self._y = np.empty(capacity)
+        self.n = 0
+
+    def extend(self, X: np.ndarray, y: np.ndarray) -> None:
+        k = len(y)
+        if self.n + k > len(self._y):
+            size = max(2 * len(self._y), self.n + k)
+            self._X = np.resize(self._X, (size, 2))
+            self._y = np.resize(self._y, size)
+        self._X[self.n:self.n + k] = X
+        self._y[self.n:self.n + k] = y
+        self.n += k
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        # Views: later appends write past n, so these never change under the caller.
+        return self._X[:self.n], self._y[:self.n]
+
+
+@dataclass
+class RobotState:
+    index: int  # 1-based
+    leg: Leg
+    planner_rng: np.random.Generator
+    sensor_rng: np.random.Generator
+    knowledge: Knowledge = field(default_factory=Knowledge)
+    peer_plans: dict[int, PeerPlan] = field(default_factory=dict)
+    unshared_X: list = field(default_factory=list)  # own samples since the last broadcast
+    unshared_y: list = field(default_factory=list)
+    next_sample: int = 1  # samples are taken at k / sensor_rate, k = 1, 2, ... (the phase runs across legs)
+    samples_taken: int = 0
+    sampled_until: float = 0.0
+    decisions: int = 0
+    hyper: Any = None
+    distance_done: float = 0.0  # over completed legs
+    parked: bool = False
+    path: list = field(default_factory=list)
+
+
+def simulate(
+    config: MissionConfig,
+    *,
+    planner: PlannerFn | None = None,
+    observer: MissionObserver | None = None,
+    clock: Callable[[], float] | None = None,
+    fit_model: FitModelFn | None = None,
+    mapping: str = "swarm",
+    mapping_robots: int | None = None,
+    max_events: int = 5_000_000,
+) -> MissionResult:
+    """Run one mission described by ``config`` (robots, variant and seed come from it).
+
+    ``planner`` defaults to ``plan_next_waypoint`` (for the exhaustive variant: the lawnmower);
+    ``fit_model`` (for δ) defaults to ``planning.planner.fit_model``. ``mapping``: 'swarm' fits every
+    robot's model at the end (or ``mapping_robots`` of them, evenly spread, plus the finder's),
+    'finder' only the finder's, 'none' skips δ.
+    """
+    return MissionRun(config, planner=planner, observer=observer, clock=clock, fit_model=fit_model,
+                      mapping=mapping, mapping_robots=mapping_robots, max_events=max_events).run()
+
+
+class MissionRun:
+    """One mission's mutable state; ``simulate`` is the way in."""
+
+    def __init__(self, config, *, planner, observer, clock, fit_model, mapping, mapping_robots, max_events):
+        if mapping not in MAPPING_MODES:
+            raise ValueError(f"mapping must be one of {MAPPING_MODES}, got {mapping!r}")
+        self.config = config
+        self.world = config.world
+        self.n = config.mission.robots
+        self.variant = config.planner.variant
+        self.seed = config.mission.seed
+        self.speed = config.mission.speed
+        self.sample_period = 1.0 / config.mission.sensor_rate
+        self.field = SignalField(config.world)
+        self.observer = observer or NullObserver()
+        self.clock = clock
+        self.max_events = max_events
+        starts = [tuple(map(float, self.world.start_of(i))) for i in range(self.n)]
+        self.exhaustive = self.variant == "exhaustive"
+        if self.exhaustive:
+            # The baseline runs without the T_max cap (scenarios.md) and its δ is not reported.
+            self.params = params_from_config(config, "bayes-swarm")
+            self.planner = planner or LawnmowerPlanner.for_mission(self.world.arena, starts, self.world.detection_radius)
+            self.t_max = math.inf
+            self.mapping = "none" if mapping == "swarm" else mapping
+        else:
+            self.params = params_from_config(config)
+            if planner is None:
+                from swarm_mission.planning.planner import plan_next_waypoint as planner
+            self.planner = planner
+            self.t_max = config.mission.t_max
+            self.mapping = mapping
+        self.mapping_robots = mapping_robots
+        self.fit_model = fit_model
+        seeds = np.random.SeedSequence(self.seed)
+        planner_seeds, sensor_seeds, radio_seed = seeds.spawn(3)
+        planner_rngs = [np.random.default_rng(s) for s in planner_seeds.spawn(self.n)]
+        sensor_rngs = [np.random.default_rng(s) for s in sensor_seeds.spawn(self.n)]
+        self.radio_rng = np.random.default_rng(radio_seed)
+        self.robots = [
+            RobotState(i + 1, Leg(starts[i], starts[i], 0.0, 0.0, self.speed), planner_rngs[i], sensor_rngs[i])
+            for i in range(self.n)
+        ]
+        self.heap: list = []
+        self.sequence = 0
+        self.events = 0
+        self.planning_ms: list[float] = []
+        self.samples_seen: list[int] = []
+        self.messages = {"sent": 0, "delivered": 0, "lost": 0, "out_of_range": 0}
+
+    # --- the event loop -------------------------------------------------------------------------
+
+    def push(self, t: float, kind: int, robot: int, payload: Any = None) -> None:
+        self.sequence += 1
+        heapq.heappush(self.heap, (t, kind, robot, self.sequence, payload))
+
+    def run(self) -> MissionResult:
+        self.observer.on_mission_start(self.config, self.n, self.field)
+        for robot in self.robots:
+            self.push(0.0, ARRIVE, robot.index)
+        if math.isfinite(self.t_max):
+            self.push(self.t_max, END, 0)
+        while self.heap:
+            t, kind, index, _, payload = heapq.heappop(self.heap)
+            self.events += 1
+            if self.events > self.max_events:
+                raise RuntimeError(f"mission exceeded {self.max_events} events at t={t:.3f} s (a planner stuck on zero-length legs?)")
+            if kind == FOUND:
+                return self.finish(t, finder=index)
+            if kind == END:
+                return self.finish(t, finder=None)
+            if kind == DELIVER:
+                self.deliver(payload, self.robots[index - 1], t)
+            elif kind == ARRIVE:
+                self.arrive(self.robots[index - 1], t)
+        # Every robot parked (the lawnmower paths are done) without finding the source.
+        return self.finish(max(r.leg.t_end for r in self.robots), finder=None)
+
+    def arrive(self, robot: RobotState, t: float) -> None:
+        self.take_samples(robot, t)
+        robot.distance_done += robot.leg.length
+        position = robot.leg.end
+        robot.path.append((t, *position))
+        X, y = robot.knowledge.arrays()
+        peer_plans = [robot.peer_plans[p] for p in sorted(robot.peer_plans)]
+        started = self.clock() if self.clock else None
+        plan = self.planner(position, X, y, peer_plans, self.params, t, robot.planner_rng,
+                            robot_index=robot.index, n_robots=self.n, decision_index=robot.decisions,
+                            warm_start=robot.hyper, clock=self.clock)
+        elapsed_ms = (self.clock() - started) * 1e3 if self.clock else None
+        robot.decisions += 1
+        if plan is None:  # the robot has nothing more to do (end of a lawnmower path)
+            robot.parked = True
+            robot.leg = make_leg(position, position, t, self.speed)
+            self.broadcast(robot, t, PeerPlan(robot.index, position, position, t))
+            return
+        if not self.exhaustive and not plan.first_decision:
+            timings = plan.timings_ms or {}
+            ms = timings.get("total", elapsed_ms)
+            if ms is not None:
+                self.planning_ms.append(float(ms))
+                self.samples_seen.append(int(plan.samples_seen or len(y)))
+        robot.hyper = plan.hyper
+        waypoint = self.clamp(plan.waypoint)
+        robot.leg = make_leg(position, waypoint, t, self.speed, min_duration=self.sample_period)
+        self.broadcast(robot, t, PeerPlan(robot.index, position, waypoint, t))
+        self.observer.on_plan(robot.index, t, position, plan, robot.leg)
+        t_detect = detection_time(robot.leg, self.world.source, self.world.detection_radius)
+        if t_detect is not None:
+            self.push(t_detect, FOUND, robot.index)
+        else:
+            self.push(robot.leg.t_end, ARRIVE, robot.index)
+
+    def clamp(self, point: Point) -> Point:
+        # The arena is the geofence: a waypoint outside it is flown to its nearest point inside.
+        (x0, x1), (y0, y1) = self.world.arena
+        return (min(max(float(point[0]), x0), x1), min(max(float(point[1]), y0), y1))
+
+    # --- sensing --------------------------------------------------------------------------------
+
+    def take_samples(self, robot: RobotState, until: float) -> None:
+        """Samples of the current leg at the sensor instants k / rate in (sampled_until, until]."""
+        tolerance = 1e-9 * max(1.0, until)
+        k_last = math.floor((until + tolerance) / self.sample_period)
+        if k_last < robot.next_sample:
+            robot.sampled_until = until
+            return
+        ks = np.arange(robot.next_sample, k_last + 1)
+        times = ks * self.sample_period
+        points = robot.leg.positions_at(times)
+        values = self.field(points)
+        if self.world.sensor_noise > 0:
+            values = values + robot.sensor_rng.normal(0.0, self.world.sensor_noise, size=len(values))
+        robot.knowledge.extend(points, values)
+        robot.unshared_X.append(points)
+        robot.unshared_y.append(values)
+        for k, t, p, v in zip(ks, times, points, values):
+            self.observer.on_observation(robot.index, Observation(float(p[0]), float(p[1]), float(v), float(t), robot.index, int(k)))
+        robot.samples_taken += len(ks)
+        robot.next_sample = int(k_last) + 1
+        robot.sampled_until = until
+
+    # --- the radio ------------------------------------------------------------------------------
+
+    def broadcast(self, sender: RobotState, t: float, plan: PeerPlan) -> None:
+        X = np.concatenate(sender.unshared_X) if sender.unshared_X else np.empty((0, 2))
+        y = np.concatenate(sender.unshared_y) if sender.unshared_y else np.empty(0)
+        sender.unshared_X, sender.unshared_y = [], []
+        message = PeerUpdate(sender.index, t, X, y, plan)
+        radio = self.config.radio
+        here = sender.leg.position_at(t)
+        for peer in self.robots:
+            if peer is sender:
+                continue
+            self.messages["sent"] += 1
+            lost = radio.loss > 0 and self.radio_rng.random() < radio.loss  # drawn for every peer: streams stay aligned
+            there = peer.leg.position_at(t)
+            if math.isfinite(radio.range_m) and math.hypot(here[0] - there[0], here[1] - there[1]) > radio.range_m:
+                self.messages["out_of_range"] += 1
+                self.observer.on_message(message, peer.index, t, "out_of_range")
+            elif lost:
+                self.messages["lost"] += 1
+                self.observer.on_message(message, peer.index, t, "lost")
+            elif radio.latency_s > 0:
+                self.push(t + radio.latency_s, DELIVER, peer.index, message)
+            else:
+                self.deliver(message, peer, t)
+
+    def deliver(self, message: PeerUpdate, peer: RobotState, t: float) -> None:
+        self.messages["delivered"] += 1
+        if len(message.y):
+            peer.knowledge.extend(message.X, message.y)
+        known = peer.peer_plans.get(message.sender)
+        if known is None or known.t_planned <= message.plan.t_planned:
+            peer.peer_plans[message.sender] = message.plan
+        self.observer.on_message(message, peer.index, t, "delivered")
+
+    # --- the end --------------------------------------------------------------------------------
+
+    def finish(self, t_end: float, finder: int | None) -> MissionResult:
+        for robot in self.robots:
+            if not robot.parked and robot.sampled_until < t_end:
+                self.take_samples(robot, min(t_end, robot.leg.t_end))
+        finder_position = None
+        if finder is not None:
+            finder_position = self.robots[finder - 1].leg.position_at(t_end)
+            self.observer.on_found(finder, t_end, finder_position)
+        rmse_by_robot = self.mapping_errors(finder)
+        summaries = []
+        for robot in self.robots:
+            end = robot.leg.position_at(t_end)
+            flown = robot.distance_done + (0.0 if robot.parked else robot.leg.distance_flown_by(t_end))
+            summaries.append(RobotSummary(robot.index, flown, robot.decisions, robot.samples_taken, robot.knowledge.n,
+                                          rmse_by_robot.get(robot.index), robot.path + [(t_end, *end)]))
+        swarm = [v for k, v in rmse_by_robot.items() if k in self.swarm_sample]
+        found = finder is not None
+        result = MissionResult(
+            config=self.config.name, variant=self.variant, seed=self.seed, robots=self.n, found=found,
+            t_found=t_end if found else None,
+            tau=relative_completion_time(t_end if found else None, self.config.t_idealized),
+            t_idealized=self.config.t_idealized, t_end=t_end, finder=finder,
+            finder_position=tuple(finder_position) if finder_position else None,
+            mapping_rmse=float(np.mean(swarm)) if swarm and self.mapping == "swarm" else None,
+            mapping_rmse_finder=rmse_by_robot.get(finder) if finder is not None else None,
+            mapping_robots=len(swarm) if self.mapping == "swarm" else 0,
+            decisions=sum(r.decisions for r in self.robots),
+            planning_ms_median=median(self.planning_ms), planning_ms_p95=percentile(self.planning_ms, 95.0),
+            max_samples=max(self.samples_seen, default=0),
+            distance_m_mean=float(np.mean([s.distance_m for s in summaries])),
+            messages_sent=self.messages["sent"], messages_delivered=self.messages["delivered"],
+            messages_lost=self.messages["lost"], messages_out_of_range=self.messages["out_of_range"],
+            events=self.events, per_robot=summaries, planning_ms=self.planning_ms, samples_seen=self.samples_seen,
+        )
+        self.observer.on_mission_end(result)
+        return result
+
+    @property
+    def swarm_sample(self) -> set[int]:
+        if self.mapping != "swarm":
+            return set()
+        if self.mapping_robots is None or self.mapping_robots >= self.n:
+            return set(range(1, self.n + 1))
+        return {int(i) + 1 for i in np.unique(np.linspace(0, self.n - 1, max(1, self.mapping_robots)).round())}
+
+    def mapping_errors(self, finder: int | None) -> dict[int, float]:
+        """δ of each selected robot's model, fitted at the end on everything that robot knows."""
+        if self.mapping == "none":
+            return {}
+        fit = self.fit_model
+        if fit is None:
+            from swarm_mission.planning import planner as planner_module
+
+            fit = getattr(planner_module, "fit_model", None)
+            if fit is None:
+                return {}
+        wanted = set(self.swarm_sample)
+        if finder is not None:
+            wanted.add(finder)
+        grid, truth = self.field.grid(GRID_SIZE)
+        errors = {}
+        for index in sorted(wanted):
+            robot = self.robots[index - 1]
+            X, y = robot.knowledge.arrays()
+            if len(y) < 2:
+                continue
+            model = fit(X.copy(), y.copy(), self.params, warm_start=robot.hyper)
+            errors[index] = mapping_error(model.predict, grid, truth)
+        return errors

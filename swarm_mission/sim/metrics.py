@@ -1,0 +1,50 @@
+"""Mission metrics (scenarios.md, "Metric definitions"), as plain functions of numbers and arrays."""
+
+from __future__ import annotations
+
+import math
+from typing import Callable, Sequence
+
+import numpy as np
+
+
+def relative_completion_time(t_achieved: float | None, t_idealized: float) -> float | None:
+    """τ = (t_achieved − t_idealized) / t_idealized (Eq. completionTime); None for a failed mission."""
+    if t_achieved is None:
+        return None
+    return (t_achieved - t_idealized) / t_idealized
+
+
+def rmse(predicted, truth) -> float:
+    predicted = np.asarray(predicted, dtype=float).ravel()
+    truth = np.asarray(truth, dtype=float).ravel()
+    if predicted.shape != truth.shape:
+        raise ValueError(f"shape mismatch: {predicted.shape} vs {truth.shape}")
+    return float(np.sqrt(np.mean((predicted - truth) ** 2)))
+
+
+def mapping_error(predict: Callable[[np.ndarray], np.ndarray], grid_points: np.ndarray, truth_values: np.ndarray) -> float:
+    """δ: RMSE between a model's mean ``predict(points)`` and the true field over the grid."""
+    return rmse(predict(np.asarray(grid_points, dtype=float)), truth_values)
+
+
+def percentile(values: Sequence[float], q: float) -> float | None:
+    """The q-th percentile (linear interpolation, numpy's default); None for no values."""
+    values = [v for v in values if v is not None]
+    return float(np.percentile(values, q)) if values else None
+
+
+def median(values: Sequence[float]) -> float | None:
+    return percentile(values, 50.0)
+
+
+def interquartile(values: Sequence[float]) -> tuple[float, float] | None:
+    values = [v for v in values if v is not None and not (isinstance(v, float) and math.isnan(v))]
+    if not values:
+        return None
+    return float(np.percentile(values, 25.0)), float(np.percentile(values, 75.0))
+
+
+def success_rate(found: Sequence[bool]) -> float | None:
+    found = list(found)
+    return sum(bool(f) for f in found) / len(found) if found else None
