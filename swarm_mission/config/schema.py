@@ -104,10 +104,11 @@ class PlannerSection:
     beta: float = 50.0  # β of Eq. mainObjectiveFunc
     n_max: int = 1000  # N_max of Algorithm 1
     variant: Variant = "bayes-swarm"
-    optimizer_starts: int = 6  # local refinements after the dense candidate scan
+    optimizer_starts: int = 4  # local refinements after the dense candidate scan
     optimizer_candidates: int = 400  # candidates scanned in the reachable disk
-    sigma_grid: int = 33  # σ grid per axis over the reachable disk (spline-interpolated)
+    sigma_grid: int = 25  # σ grid per axis over the reachable disk (spline-interpolated)
     hyper_maxiter: int = 30  # L-BFGS-B iterations per hyperparameter refit
+    hyper_fit_points: int = 250  # likelihood maximized on an evenly thinned subset this big (0: all)
     pending_tolerance: float = 1e-4  # relative prior residual below which a pending point is redundant
 
     def _check(self):

@@ -23,10 +23,11 @@ class PlannerParams:
     n_max: int = 1000  # N_max (Algorithm 1)
     variant: str = "bayes-swarm"
     first_fan_deg: float = 360.0  # Δθ (takeFirstDecision)
-    optimizer_starts: int = 6
+    optimizer_starts: int = 4
     optimizer_candidates: int = 400
-    sigma_grid: int = 33
+    sigma_grid: int = 25
     hyper_maxiter: int = 30
+    hyper_fit_points: int = 250
     pending_tolerance: float = 1e-4
 
     def __post_init__(self):
@@ -57,5 +58,6 @@ def params_from_config(config: MissionConfig, variant: str | None = None) -> Pla
         optimizer_candidates=p.optimizer_candidates,
         sigma_grid=p.sigma_grid,
         hyper_maxiter=p.hyper_maxiter,
+        hyper_fit_points=p.hyper_fit_points,
         pending_tolerance=p.pending_tolerance,
     )

@@ -1,15 +1,25 @@
-"""plan_next_waypoint: Algorithm 1 (takeDecision / takeFirstDecision) of the paper."""
+"""plan_next_waypoint: Algorithm 1 of the paper (takeDecision / takeFirstDecision).
+
+Pure: data in (position, observations, peers' plans, parameters, mission time, a
+Generator), a ``Plan`` out. Timings are measured only with a ``clock`` the caller passes.
+"""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import numpy as np
+from scipy.optimize import minimize
 
 from swarm_mission.types import PeerPlan, Point
 
+from . import acquisition as acq
+from .gp import GaussianProcess, GPBounds, GPHyper
+from .optimize import Maximum, maximize_in_disk, maximize_on_circle, project_into_disk
 from .params import PlannerParams
+from .pending import SigmaSpline, conditioned_model, sigma_grid_size
 
 
 @dataclass(frozen=True)
@@ -19,16 +29,145 @@ class Plan:
     waypoint: Point
     first_decision: bool
     x_star: Point | None = None  # argmax μ over the arena (Eq. sourceSeeking)
-    alpha: float = 0.0  # Eq. alpha-adapt
+    alpha: float = 0.0  # Eq. alpha-adapt (0 for the explorative variant)
     omega: float = 0.0  # Ω at the waypoint
     sigma: float = 0.0  # Σ at the waypoint
     gamma: float = 1.0  # Γ at the waypoint
     acquisition: float = 0.0  # (αΩ + (1-α)βΣ)Γ at the waypoint
     samples_seen: int = 0
     samples_used: int = 0  # after down-sampling to N_max
-    pending_used: int = 0  # peers' pending samples σ was conditioned on
-    hyper: object | None = None  # fitted GP hyperparameters: pass back as warm_start next time
+    pending_used: int = 0  # peers' pending samples σ was conditioned on (after reduction)
+    pending_known: int = 0  # peers' pending samples before reduction
+    clipped: bool = False  # Sync only: the leg had to be shortened to stay in the arena
+    hyper: GPHyper | None = None  # fitted GP hyperparameters: pass back as warm_start next time
     timings_ms: dict = field(default_factory=dict)
+
+
+class _Stopwatch:
+    def __init__(self, clock: Callable[[], float] | None):
+        self.clock = clock
+        self.times: dict[str, float] = {}
+        self._start = self._last = clock() if clock else 0.0
+
+    def lap(self, name: str) -> None:
+        if self.clock:
+            now = self.clock()
+            self.times[name] = (now - self._last) * 1e3
+            self._last = now
+
+    def finish(self) -> dict:
+        if self.clock:
+            self.times["total"] = (self.clock() - self._start) * 1e3
+        return self.times
+
+
+def first_decision(position: Point, robot_index: int, n_robots: int, params: PlannerParams) -> Point:
+    """takeFirstDecision: robots fan out over Δθ, a full leg d = V·T each.
+
+    θ = rΔθ/m for Δθ = 360° (evenly around), else rΔθ/(m + 1) (strictly inside the fan).
+    """
+    fan = params.first_fan_deg
+    r, m = robot_index, max(1, n_robots)
+    theta = math.radians(r * fan / m if fan >= 360.0 else r * fan / (m + 1))
+    d = params.reach
+    target = np.array([[position[0] + d * math.cos(theta), position[1] + d * math.sin(theta)]])
+    x = project_into_disk(target, np.asarray(position, float), d, params.arena)[0]
+    return float(x[0]), float(x[1])
+
+
+def downsample(X: np.ndarray, y: np.ndarray, n_max: int) -> tuple[np.ndarray, np.ndarray]:
+    """Algorithm 1: keep every k-th observation, k = ⌈n / N_max⌉, so at most N_max remain."""
+    n = X.shape[0]
+    if n <= n_max:
+        return X, y
+    factor = -(-n // n_max)
+    return X[::factor], y[::factor]
+
+
+def fit_model(X: np.ndarray, y: np.ndarray, params: PlannerParams, warm_start: GPHyper | None = None
+              ) -> GaussianProcess:
+    """The robot's GP on its (down-sampled) data: what the planner models the signal with."""
+    X, y = downsample(np.asarray(X, float).reshape(-1, 2), np.asarray(y, float).ravel(), params.n_max)
+    gp = GaussianProcess(bounds=GPBounds.for_arena(params.arena), max_iter=params.hyper_maxiter,
+                         rel_tol=1e-8, grad_tol=1e-3)
+    subset = None
+    if params.hyper_fit_points and X.shape[0] > params.hyper_fit_points:
+        subset = np.arange(0, X.shape[0], -(-X.shape[0] // params.hyper_fit_points))
+    return gp.fit(X, y, warm_start=warm_start, fit_subset=subset)
+
+
+def model_argmax(gp: GaussianProcess, arena, best_observed: np.ndarray, grid: int = 25, starts: int = 4
+                 ) -> np.ndarray:
+    """x̄* = argmax μ over the arena: L-BFGS-B from the best observed location (Algorithm 1's
+    x̂₀) and from the best points of a coarse grid of μ."""
+    (x0, x1), (y0, y1) = arena
+    gx, gy = np.meshgrid(np.linspace(x0, x1, grid), np.linspace(y0, y1, grid))
+    coarse = np.column_stack([gx.ravel(), gy.ravel()])
+    mu = gp.predict(coarse)
+    seeds = [best_observed] + [coarse[i] for i in np.argsort(-mu)[: starts - 1]]
+
+    def negative(x):
+        m, g = gp.mean_and_gradient(x.reshape(1, 2))
+        return -float(m[0]), -g[0]
+
+    best_x, best_v = coarse[int(np.argmax(mu))], float(mu.max())
+    for seed in seeds:
+        res = minimize(negative, np.asarray(seed, float), jac=True, method="L-BFGS-B",
+                       bounds=[(x0, x1), (y0, y1)], options={"maxiter": 50})
+        if -res.fun > best_v:
+            best_x, best_v = res.x, -float(res.fun)
+    return np.asarray(best_x, dtype=float)
+
+
+class Acquisition:
+    """A(x) = (αΩ + (1−α)βΣ)Γ for one decision, vectorized, with gradients (Eq. mainObjectiveFunc)."""
+
+    def __init__(self, position, x_star, sigma_field, alpha: float, params: PlannerParams,
+                 peer_waypoints: np.ndarray, peer_mean: np.ndarray, peer_std: np.ndarray):
+        self.position = np.asarray(position, dtype=float)
+        self.x_star = np.asarray(x_star, dtype=float)
+        self.sigma_field = sigma_field
+        self.alpha = alpha
+        self.params = params
+        self.penalize = params.variant != "no-penalty"
+        self.peer_waypoints, self.peer_mean, self.peer_std = peer_waypoints, peer_mean, peer_std
+
+    def terms(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        p = self.params
+        omega = acq.source_seeking(x, self.x_star)
+        sigma = acq.knowledge_gain(x, self.position, self.sigma_field, p.speed, p.sensor_rate)
+        if self.penalize:
+            gamma = acq.local_penalty(x, self.peer_waypoints, self.peer_mean, self.peer_std, p.lipschitz,
+                                      p.max_signal)
+        else:
+            gamma = np.ones(len(omega))
+        return omega, sigma, gamma
+
+    def __call__(self, x: np.ndarray, grad: bool = False):
+        p, a = self.params, self.alpha
+        if not grad:
+            return acq.combine(a, p.beta, *self.terms(x))
+        omega, d_omega = acq.source_seeking(x, self.x_star, grad=True)
+        sigma, d_sigma = acq.knowledge_gain(x, self.position, self.sigma_field, p.speed, p.sensor_rate, grad=True)
+        if self.penalize:
+            gamma, d_gamma = acq.local_penalty(x, self.peer_waypoints, self.peer_mean, self.peer_std,
+                                               p.lipschitz, p.max_signal, grad=True)
+        else:
+            gamma, d_gamma = np.ones(len(omega)), np.zeros_like(d_omega)
+        inner = a * omega + (1.0 - a) * p.beta * sigma
+        d_inner = a * d_omega + (1.0 - a) * p.beta * d_sigma
+        return inner * gamma, d_inner * gamma[:, None] + inner[:, None] * d_gamma
+
+
+@dataclass
+class Decision:
+    """Everything one decision built, for the planner's caller and the benchmark's checks."""
+
+    plan: Plan
+    acquisition: Acquisition
+    model: GaussianProcess
+    conditioned: object
+    maximum: Maximum
 
 
 def plan_next_waypoint(
@@ -43,7 +182,80 @@ def plan_next_waypoint(
     robot_index: int = 1,
     n_robots: int = 1,
     decision_index: int = 1,
-    warm_start: object | None = None,
+    warm_start: GPHyper | None = None,
     clock: Callable[[], float] | None = None,
 ) -> Plan:
-    raise NotImplementedError
+    """takeDecision of Algorithm 1: the next waypoint of robot ``robot_index`` (1-based).
+
+    ``X``, ``y``: every observation the robot knows (its own and its peers'); ``peer_plans``:
+    the latest leg each peer announced; ``decision_index`` k_r (0: takeFirstDecision).
+    """
+    return decide(position, X, y, peer_plans, params, mission_time, rng, robot_index=robot_index,
+                  n_robots=n_robots, decision_index=decision_index, warm_start=warm_start, clock=clock).plan
+
+
+def decide(position, X, y, peer_plans, params: PlannerParams, mission_time: float, rng: np.random.Generator, *,
+           robot_index: int = 1, n_robots: int = 1, decision_index: int = 1, warm_start: GPHyper | None = None,
+           clock: Callable[[], float] | None = None) -> Decision | "_FirstDecision":
+    watch = _Stopwatch(clock)
+    X = np.asarray(X, dtype=float).reshape(-1, 2)
+    y = np.asarray(y, dtype=float).ravel()
+    finite = np.all(np.isfinite(X), axis=1) & np.isfinite(y)
+    X, y = X[finite], y[finite]
+    seen = X.shape[0]
+    position = (float(position[0]), float(position[1]))
+    if decision_index == 0 or seen < 2:
+        waypoint = first_decision(position, robot_index, n_robots, params)
+        return _FirstDecision(Plan(waypoint, True, samples_seen=seen, hyper=warm_start, timings_ms=watch.finish()))
+
+    Xd, yd = downsample(X, y, params.n_max)
+    gp = fit_model(Xd, yd, params, warm_start)
+    watch.lap("fit")
+    x_star = model_argmax(gp, params.arena, Xd[int(np.argmax(yd))])
+    watch.lap("x_star")
+
+    peers = [p for p in peer_plans if p.vehicle != robot_index]
+    W = np.array([p.waypoint for p in peers], dtype=float).reshape(-1, 2)
+    W = W[np.all(np.isfinite(W), axis=1)]
+    if W.shape[0]:
+        peer_mean, peer_std = gp.predict(W, return_std=True)  # data-only model (Eq. localPenalizer)
+    else:
+        peer_mean = peer_std = np.zeros(0)
+    conditioned, pending_used, pending_known = conditioned_model(
+        gp, peers, position, params.reach, params.speed, params.sensor_rate, params.pending_tolerance)
+    watch.lap("pending")
+
+    (ax0, ax1), (ay0, ay1) = params.arena
+    box = ((max(ax0, position[0] - params.reach), min(ax1, position[0] + params.reach)),
+           (max(ay0, position[1] - params.reach), min(ay1, position[1] + params.reach)))
+    grid = sigma_grid_size(box, gp.hyper_.length_scale, params.sigma_grid)
+    sigma_field = SigmaSpline(conditioned, box, grid)
+    watch.lap("sigma_grid")
+
+    alpha = 0.0 if params.variant == "explorative" else acq.exploitation_weight(mission_time, params.t_max)
+    objective = Acquisition(position, x_star, sigma_field, alpha, params, W, peer_mean, peer_std)
+    if params.variant == "sync":
+        best = maximize_on_circle(objective, position, params.reach, params.arena,
+                                  candidates=params.optimizer_candidates, starts=params.optimizer_starts)
+    else:
+        # Seeds: the reachable point closest to x̄*, and to the best observation (Algorithm 1's x̂₀).
+        seeds = np.vstack([x_star, Xd[int(np.argmax(yd))]])
+        best = maximize_in_disk(objective, position, params.reach, params.arena,
+                                candidates=params.optimizer_candidates, starts=params.optimizer_starts, seeds=seeds)
+    watch.lap("optimize")
+
+    omega, sigma, gamma = (float(v[0]) for v in objective.terms(best.point.reshape(1, 2)))
+    plan = Plan(
+        waypoint=(float(best.point[0]), float(best.point[1])),
+        first_decision=False,
+        x_star=(float(x_star[0]), float(x_star[1])),
+        alpha=alpha, omega=omega, sigma=sigma, gamma=gamma, acquisition=best.value,
+        samples_seen=seen, samples_used=Xd.shape[0], pending_used=pending_used, pending_known=pending_known,
+        clipped=best.clipped, hyper=gp.hyper_, timings_ms=watch.finish(),
+    )
+    return Decision(plan, objective, gp, conditioned, best)
+
+
+@dataclass
+class _FirstDecision:
+    plan: Plan

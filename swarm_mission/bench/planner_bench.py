@@ -1,0 +1,179 @@
+"""``swarm-mission bench planner``: time plan_next_waypoint on a Case-2-like problem.
+
+N observations of the Case-2 field along realistic legs (five robots flying straight legs of
+up to V·T from the centre, sampled at the sensor rate), M peers each announcing a leg of
+V·T, repeated decisions on a sliding window of the newest N samples with the previous
+fit as warm start. In the same process: one Cholesky of an N×N kernel matrix (the floor of
+any exact GP decision), and the optimality gap of each decision against a dense
+brute-force search of the reachable disk with the exact σ (every pending point, no spline).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import scipy.linalg as sla
+
+from sitl_stub.world import SignalField
+from swarm_mission.config import load_config
+from swarm_mission.planning.acquisition import combine, knowledge_gain
+from swarm_mission.planning.gp import PendingConditioned, se_kernel
+from swarm_mission.planning.optimize import disk_candidates, project_into_disk
+from swarm_mission.planning.params import params_from_config
+from swarm_mission.planning.pending import ExactSigma, pending_samples
+from swarm_mission.planning.planner import decide
+from swarm_mission.types import PeerPlan
+
+DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "case2.toml"
+
+
+def realistic_legs(params, field: SignalField, total: int, rng: np.random.Generator, robots: int = 5):
+    """Observations from ``robots`` robots flying legs of 0.3–1.0 × V·T in random directions
+    (reflected off the arena walls), one sample per 1/f s; interleaved leg by leg."""
+    (x0, x1), (y0, y1) = params.arena
+    spacing = params.speed / params.sensor_rate
+    positions = [np.zeros(2) for _ in range(robots)]
+    headings = [2 * math.pi * r / robots for r in range(robots)]
+    samples, ends = [], []
+    while sum(len(s) for s in samples) < total:
+        for r in range(robots):
+            headings[r] += rng.normal(0.0, 0.8)
+            length = params.reach * rng.uniform(0.3, 1.0)
+            target = positions[r] + length * np.array([math.cos(headings[r]), math.sin(headings[r])])
+            if not (x0 <= target[0] <= x1 and y0 <= target[1] <= y1):
+                headings[r] += math.pi
+                target = np.clip(target, [x0, y0], [x1, y1])
+            n = max(1, int(math.ceil(np.linalg.norm(target - positions[r]) / spacing - 1e-9)))
+            u = np.arange(1, n + 1)[:, None] / n
+            samples.append(u * target + (1 - u) * positions[r])
+            ends.append((r, sum(len(s) for s in samples), target.copy()))
+            positions[r] = target
+    X = np.vstack(samples)
+    return X, field(X), ends
+
+
+def random_peer_legs(params, peers: int, rng: np.random.Generator) -> list[PeerPlan]:
+    (x0, x1), (y0, y1) = params.arena
+    plans = []
+    for i in range(peers):
+        start = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
+        theta = rng.uniform(0, 2 * math.pi)
+        end = np.clip(start + params.reach * np.array([math.cos(theta), math.sin(theta)]), [x0, y0], [x1, y1])
+        plans.append(PeerPlan(vehicle=i + 2, leg_start=tuple(start), waypoint=tuple(end)))
+    return plans
+
+
+def time_cholesky(X: np.ndarray, hyper, repeats: int = 15) -> float:
+    K = se_kernel(X, X, hyper.signal_var, hyper.length_scale)
+    K[np.diag_indices_from(K)] += hyper.noise_var
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        sla.cholesky(K, lower=True, check_finite=False)
+        times.append(time.perf_counter() - t)
+    return float(np.median(times) * 1e3)
+
+
+def optimality_gap(decision, peers, params, dense: int = 4000, shortlist: int = 40) -> float:
+    """How far the chosen acquisition falls below the brute-force best, as a fraction.
+
+    Brute force: ``dense`` points evenly over the reachable disk ∩ arena scored with the
+    planner's own objective, then the best ``shortlist`` and the chosen waypoint re-scored
+    with the exact σ (conditioned on every pending point, evaluated at every node)."""
+    obj = decision.acquisition
+    x_r = obj.position
+    pool = project_into_disk(disk_candidates(x_r, params.reach, dense), x_r, params.reach, params.arena)
+    if params.variant == "sync":
+        phi = np.linspace(0, 2 * math.pi, dense, endpoint=False)
+        pool = x_r + params.reach * np.column_stack([np.cos(phi), np.sin(phi)])
+        (ax0, ax1), (ay0, ay1) = params.arena
+        pool = pool[(pool[:, 0] >= ax0) & (pool[:, 0] <= ax1) & (pool[:, 1] >= ay0) & (pool[:, 1] <= ay1)]
+    top = pool[np.argsort(-obj(pool))[:shortlist]]
+    exact_sigma = ExactSigma(PendingConditioned(decision.model, pending_samples(peers, params.speed,
+                                                                                params.sensor_rate)))
+    exact = replace_sigma(obj, exact_sigma)
+    scores = exact(np.vstack([decision.maximum.point[None, :], top]))
+    chosen, best = float(scores[0]), float(scores.max())
+    return max(0.0, (best - chosen) / best) if best > 0 else 0.0
+
+
+def replace_sigma(obj, sigma_field):
+    clone = object.__new__(type(obj))
+    clone.__dict__.update(obj.__dict__)
+    clone.sigma_field = sigma_field
+    return clone
+
+
+def run(samples: int, peers: int, decisions: int = 10, seed: int = 0, config_path: Path = DEFAULT_CONFIG,
+        mission_time: float = 200.0, gap: bool = True, variant: str | None = None) -> dict:
+    config = load_config(config_path)
+    params = params_from_config(config, variant)
+    field = SignalField(config.world)
+    rng = np.random.default_rng(seed)
+    X_all, y_all, ends = realistic_legs(params, field, samples + 40 * decisions, rng)
+    peer_plans = random_peer_legs(params, peers, rng)
+    times, gaps, used, pending, hyper, fit_ms = [], [], [], [], None, []
+    window_ends = [e for e in ends if e[1] >= samples][:decisions]
+    for robot, end, position in window_ends:
+        X, y = X_all[end - samples : end], y_all[end - samples : end]
+        decision = decide(tuple(position), X, y, peer_plans, params, mission_time, rng, robot_index=1,
+                          n_robots=peers + 1, decision_index=5, warm_start=hyper, clock=time.perf_counter)
+        plan = decision.plan
+        hyper = plan.hyper
+        times.append(plan.timings_ms["total"])
+        fit_ms.append(plan.timings_ms.get("fit", 0.0))
+        used.append(plan.samples_used)
+        pending.append(plan.pending_used)
+        if gap:
+            gaps.append(optimality_gap(decision, peer_plans, params))
+    cholesky_ms = time_cholesky(X_all[-samples:], hyper)
+    median_ms = float(np.median(times))
+    return {
+        "samples": samples,
+        "peers": peers,
+        "decisions": len(times),
+        "variant": params.variant,
+        "median_ms": round(median_ms, 3),
+        "p95_ms": round(float(np.percentile(times, 95)), 3),
+        "fit_median_ms": round(float(np.median(fit_ms)), 3),
+        "cholesky_ms": round(cholesky_ms, 3),
+        "ratio_to_cholesky": round(median_ms / cholesky_ms, 2),
+        "optimality_gap_median": round(float(np.median(gaps)), 5) if gaps else None,
+        "optimality_gap_max": round(float(np.max(gaps)), 5) if gaps else None,
+        "samples_used": int(np.median(used)),
+        "pending_known": peers * int(math.ceil(params.reach * params.sensor_rate / params.speed - 1e-9)),
+        "pending_used_median": int(np.median(pending)),
+        "length_scale": round(hyper.length_scale, 3) if hyper else None,
+        "seed": seed,
+    }
+
+
+def register(sub) -> None:
+    parser = sub.add_parser("planner", help="time plan_next_waypoint on a Case-2-like problem")
+    parser.add_argument("--samples", type=int, default=1000, help="observations N the planner sees")
+    parser.add_argument("--peers", type=int, default=99, help="peers M, each with a planned leg of V*T")
+    parser.add_argument("--decisions", type=int, default=10)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--variant", default=None, help="planner variant (default: the config's)")
+    parser.add_argument("--config", type=Path, default=DEFAULT_CONFIG)
+    parser.add_argument("--no-gap", action="store_true", help="skip the brute-force optimality check")
+    parser.add_argument("--json", type=Path, help="write the figures here as JSON")
+    parser.set_defaults(func=main)
+
+
+def main(args) -> int:
+    result = run(args.samples, args.peers, args.decisions, args.seed, args.config, gap=not args.no_gap,
+                 variant=args.variant)
+    print(f"planner N={result['samples']} M={result['peers']}: median {result['median_ms']:.1f} ms, "
+          f"p95 {result['p95_ms']:.1f} ms, cholesky {result['cholesky_ms']:.2f} ms, "
+          f"ratio {result['ratio_to_cholesky']:.1f}, gap median {result['optimality_gap_median']}")
+    print(json.dumps(result))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=2) + "\n")
+    return 0

@@ -1,0 +1,160 @@
+"""Constrained maximization of the acquisition within reach (Eq. constraint).
+
+Feasible set: ‖x − x_r‖ ≤ V·T (asynchronous) or = V·T (Sync), and inside the arena box.
+Multi-start and gradient-based: a dense scan of candidates spread evenly over the
+feasible set, then SLSQP (disk) or a bounded 1-D search on the angle (circle) from the best
+few. The answer is always re-projected and re-evaluated, and is the best feasible point
+seen, so an optimizer excursion can never return an infeasible waypoint.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+from scipy.optimize import minimize, minimize_scalar
+
+Objective = Callable[..., np.ndarray]  # f(points (m, 2)) -> (m,), or with grad=True -> ((m,), (m, 2))
+_GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))
+
+
+@dataclass(frozen=True)
+class Maximum:
+    point: np.ndarray
+    value: float
+    evaluations: int
+    clipped: bool  # Sync only: no point of the circle lies in the arena, the leg was shortened
+
+
+def clip_to_box(x: np.ndarray, box) -> np.ndarray:
+    (x0, x1), (y0, y1) = box
+    return np.column_stack([np.clip(x[:, 0], x0, x1), np.clip(x[:, 1], y0, y1)])
+
+
+def project_into_disk(x: np.ndarray, position: np.ndarray, reach: float, box) -> np.ndarray:
+    """Nearest-ish feasible point: onto the disk, then into the box.
+
+    The box contains x_r, so clipping moves each coordinate toward x_r's and never leaves
+    the disk: the result satisfies both constraints.
+    """
+    x = np.array(x, dtype=float).reshape(-1, 2)
+    bad = ~np.all(np.isfinite(x), axis=1)
+    x[bad] = position
+    d = x - position
+    norm = np.linalg.norm(d, axis=1)
+    over = norm > reach
+    x[over] = position + d[over] * (reach / norm[over])[:, None]
+    return clip_to_box(x, box)
+
+
+def in_box(x: np.ndarray, box, tol: float = 1e-9) -> np.ndarray:
+    (x0, x1), (y0, y1) = box
+    return (x[:, 0] >= x0 - tol) & (x[:, 0] <= x1 + tol) & (x[:, 1] >= y0 - tol) & (x[:, 1] <= y1 + tol)
+
+
+def disk_candidates(position: np.ndarray, reach: float, count: int) -> np.ndarray:
+    """Vogel's sunflower over the disk plus an even ring on its boundary (where long legs end)."""
+    i = np.arange(count)
+    r = reach * np.sqrt((i + 0.5) / count)
+    theta = i * _GOLDEN_ANGLE
+    inner = position + np.column_stack([r * np.cos(theta), r * np.sin(theta)])
+    ring_n = max(16, count // 4)
+    phi = np.linspace(0.0, 2.0 * math.pi, ring_n, endpoint=False)
+    ring = position + reach * np.column_stack([np.cos(phi), np.sin(phi)])
+    return np.vstack([inner, ring, position[None, :]])
+
+
+def _distinct_best(points: np.ndarray, values: np.ndarray, k: int, min_sep: float) -> list[int]:
+    order = np.argsort(-values)
+    chosen: list[int] = []
+    for idx in order:
+        if all(np.linalg.norm(points[idx] - points[j]) > min_sep for j in chosen):
+            chosen.append(int(idx))
+        if len(chosen) == k:
+            break
+    return chosen
+
+
+def maximize_in_disk(f: Objective, position, reach: float, box, candidates: int = 400, starts: int = 6,
+                     seeds: np.ndarray | None = None) -> Maximum:
+    """max f(x) s.t. ‖x − x_r‖ ≤ reach, x in box (asynchronous Bayes-Swarm)."""
+    x_r = np.asarray(position, dtype=float)
+    pool = disk_candidates(x_r, reach, candidates)
+    if seeds is not None and len(seeds):
+        pool = np.vstack([pool, np.asarray(seeds, dtype=float).reshape(-1, 2)])
+    pool = project_into_disk(pool, x_r, reach, box)
+    values = f(pool)
+    evaluations = pool.shape[0]
+    best_i = int(np.argmax(values))
+    best_x, best_v = pool[best_i].copy(), float(values[best_i])
+    (bx0, bx1), (by0, by1) = box
+    r2 = reach * reach
+    constraint = {
+        "type": "ineq",
+        "fun": lambda x: np.array([r2 - float((x - x_r) @ (x - x_r))]),
+        "jac": lambda x: (-2.0 * (x - x_r)).reshape(1, 2),
+    }
+
+    def negative(x):
+        v, g = f(x.reshape(1, 2), grad=True)
+        return -float(v[0]), -g[0]
+
+    for idx in _distinct_best(pool, values, starts, reach / 20.0):
+        result = minimize(negative, pool[idx], jac=True, method="SLSQP", bounds=[(bx0, bx1), (by0, by1)],
+                          constraints=[constraint], options={"maxiter": 25, "ftol": 1e-10})
+        evaluations += int(result.nfev)
+        x = project_into_disk(result.x, x_r, reach, box)
+        v = float(f(x)[0])
+        evaluations += 1
+        if v > best_v:
+            best_x, best_v = x[0], v
+    return Maximum(best_x, best_v, evaluations, False)
+
+
+def maximize_on_circle(f: Objective, position, reach: float, box, candidates: int = 400,
+                       starts: int = 6) -> Maximum:
+    """max f(x) s.t. ‖x − x_r‖ = reach, x in box (Bayes-Swarm-Sync).
+
+    If no point of the circle lies in the arena (an arena smaller than a leg), the circle
+    is clipped into the box and the leg is shorter: ``clipped`` reports it.
+    """
+    x_r = np.asarray(position, dtype=float)
+    phi = np.linspace(0.0, 2.0 * math.pi, candidates, endpoint=False)
+
+    def on_circle(angles):
+        angles = np.atleast_1d(angles)
+        return x_r + reach * np.column_stack([np.cos(angles), np.sin(angles)])
+
+    pool = on_circle(phi)
+    feasible = in_box(pool, box)
+    if not feasible.any():
+        clipped = clip_to_box(pool, box)
+        values = f(clipped)
+        i = int(np.argmax(values))
+        return Maximum(clipped[i], float(values[i]), len(clipped), True)
+    values = np.where(feasible, f(pool), -np.inf)
+    evaluations = pool.shape[0]
+    best_i = int(np.argmax(values))
+    best_x, best_v = pool[best_i].copy(), float(values[best_i])
+    step = 2.0 * math.pi / candidates
+
+    def negative(angle):
+        x = on_circle(angle)
+        if not in_box(x, box)[0]:
+            return 1e30
+        return -float(f(x)[0])
+
+    for idx in _distinct_best(pool, values, starts, reach / 20.0):
+        if not np.isfinite(values[idx]):
+            continue
+        result = minimize_scalar(negative, bounds=(phi[idx] - step, phi[idx] + step), method="bounded",
+                                 options={"xatol": 1e-9})
+        evaluations += int(result.nfev)
+        x = on_circle(result.x)
+        if in_box(x, box, tol=0.0)[0]:
+            v = float(f(x)[0])
+            if v > best_v:
+                best_x, best_v = x[0], v
+    return Maximum(best_x, best_v, evaluations, False)
