@@ -14,7 +14,8 @@ One mission, as the event loop sees it (times in mission seconds, all events on 
   first time along the segment (``geometry.detection_time``), not only at waypoints.
 * END(T_max).
 
-Ties at one instant go FOUND, DELIVER, ARRIVE, END, then by robot index. Randomness comes only
+Ties at one instant go FOUND, END, DELIVER, ARRIVE, then by robot index (a touch at exactly
+T_max counts as found; nobody plans at T_max). Randomness comes only
 from generators spawned from ``SeedSequence(mission.seed)`` (per-robot planner and sensor
 streams, one radio stream), and wall time only from the ``clock`` handed to the planner, so a
 seed fixes the mission (planning-time figures aside).
@@ -40,8 +41,9 @@ from .geometry import Leg, detection_time, make_leg
 from .metrics import mapping_error, median, percentile, relative_completion_time
 from .result import MissionResult, RobotSummary
 
-FOUND, DELIVER, ARRIVE, END = 0, 1, 2, 3
+FOUND, END, DELIVER, ARRIVE = 0, 1, 2, 3  # tie order at one instant
 MAPPING_MODES = ("swarm", "finder", "none")
+TIME_DECIMALS = 9
 GRID_SIZE = 100  # δ over a 100 × 100 grid of cell centres (10,000 points)
 
 
@@ -182,6 +184,9 @@ class MissionRun:
     # --- the event loop -------------------------------------------------------------------------
 
     def push(self, t: float, kind: int, robot: int, payload: Any = None) -> None:
+        # Event times on a nanosecond grid: legs of equal length (the sync variant, the first fan-out)
+        # must arrive at the same instant, not 1e-15 s apart in an order set by rounding.
+        t = round(t, TIME_DECIMALS)
         self.sequence += 1
         heapq.heappush(self.heap, (t, kind, robot, self.sequence, payload))
 

@@ -9,8 +9,9 @@ import numpy as np
 
 
 def relative_completion_time(t_achieved: float | None, t_idealized: float) -> float | None:
-    """τ = (t_achieved − t_idealized) / t_idealized (Eq. completionTime); None for a failed mission."""
-    if t_achieved is None:
+    """τ = (t_achieved − t_idealized) / t_idealized (Eq. completionTime); None for a failed mission
+    (and where τ is undefined: a source at the start, t_idealized = 0)."""
+    if t_achieved is None or t_idealized <= 0:
         return None
     return (t_achieved - t_idealized) / t_idealized
 

@@ -1,0 +1,125 @@
+import math
+
+import numpy as np
+import pytest
+
+from sitl_stub.world import SignalField
+from swarm_mission.observe.base import RecordingObserver
+from swarm_mission.sim.engine import simulate
+
+from conftest import ExactModel, field_rms, random_walk, toward
+
+
+def summary(result):
+    return (result.found, result.t_end, [tuple(map(tuple, r.path)) for r in result.per_robot],
+            result.messages_delivered, result.messages_lost)
+
+
+def test_same_seed_same_mission_other_seed_other_mission(case2):
+    overrides = ("mission.t_max=300.0", "radio.loss=0.3", "world.sensor_noise=0.01")
+    a = simulate(case2(*overrides, "mission.seed=7"), planner=random_walk, mapping="none")
+    b = simulate(case2(*overrides, "mission.seed=7"), planner=random_walk, mapping="none")
+    c = simulate(case2(*overrides, "mission.seed=8"), planner=random_walk, mapping="none")
+    assert summary(a) == summary(b)
+    assert summary(a) != summary(c)
+
+
+def test_samples_every_period_of_travel_phase_carried_across_legs(case1):
+    # Legs of 0.25 m at 0.1 m/s last 2.5 s: samples still fall at t = 1, 2, 3, ... s, across leg ends.
+    def half_legs(position, X, y, peer_plans, params, t, rng, *, decision_index=1, **_):
+        from swarm_mission.planning.planner import Plan
+        return Plan(waypoint=(position[0] + 0.25, position[1]), first_decision=decision_index == 0)
+
+    observer = RecordingObserver()
+    result = simulate(case1("mission.robots=1", "mission.t_max=10.0"), planner=half_legs, observer=observer, mapping="none")
+    times = [obs.t for _, obs in observer.of("observation")]
+    assert times == pytest.approx([1, 2, 3, 4, 5, 6, 7, 8, 9, 10])
+    xs = [obs.x for _, obs in observer.of("observation")]
+    assert xs == pytest.approx([0.1 * t for t in times])  # flown at V the whole time
+    plan_times = [t for _, t, *_ in observer.of("plan")]
+    assert plan_times == pytest.approx([0, 2.5, 5.0, 7.5])
+    assert result.per_robot[0].samples_taken == 10
+
+
+def test_broadcasts_reach_peers_in_robot_order_at_one_instant(case1):
+    observer = RecordingObserver()
+    seen = {}
+
+    def recording(position, X, y, peer_plans, params, t, rng, *, robot_index=1, decision_index=1, **kw):
+        seen.setdefault(robot_index, []).append((t, len(y), sorted(p.vehicle for p in peer_plans)))
+        return toward((1.9, 2.3))(position, X, y, peer_plans, params, t, rng, robot_index=robot_index,
+                                  decision_index=decision_index, **kw)
+
+    simulate(case1("mission.t_max=12.0"), planner=recording, observer=observer, mapping="none")
+    # t = 0: robot r knows the plans of robots 1..r-1 (their broadcasts came first).
+    assert [seen[r][0][2] for r in range(1, 6)] == [[], [1], [1, 2], [1, 2, 3], [1, 2, 3, 4]]
+    # t = 5 (all arrive together): robot 1 has its own 5 samples, robot 5 all 25 (as in the paper's Fig. 3b).
+    assert seen[1][1][:2] == (5.0, 5) and seen[5][1][:2] == (5.0, 25)
+
+
+def test_total_loss_isolates_every_robot(case1):
+    observer = RecordingObserver()
+    result = simulate(case1("radio.loss=1.0", "mission.t_max=20.0"), planner=random_walk, observer=observer, mapping="none")
+    assert result.messages_delivered == 0 and result.messages_lost == result.messages_sent > 0
+    for robot in result.per_robot:
+        assert robot.samples_known == robot.samples_taken
+
+
+def test_partial_loss_rate(case2):
+    result = simulate(case2("radio.loss=0.25", "mission.t_max=400.0"), planner=random_walk, mapping="none")
+    n = result.messages_sent
+    assert n > 400
+    assert abs(result.messages_lost / n - 0.25) < 4 * math.sqrt(0.25 * 0.75 / n)
+
+
+def test_range_limits_who_hears_whom(case2):
+    # Two robots fly apart along ±x; with a 10 m range they hear each other until they are 10 m apart.
+    def apart(position, X, y, peer_plans, params, t, rng, *, robot_index=1, decision_index=1, **kw):
+        target = (24.0, 0.0) if robot_index == 1 else (-24.0, 0.0)
+        return toward(target)(position, X, y, peer_plans, params, t, rng, decision_index=decision_index)
+
+    observer = RecordingObserver()
+    simulate(case2("mission.robots=2", "radio.range_m=10.0", "mission.t_max=100.0"), planner=apart,
+             observer=observer, mapping="none")
+    outcomes = [(t, outcome) for _, _, t, outcome in observer.of("message")]
+    # separation 2·V·t = 0.4 t: within 10 m up to t = 25 s
+    assert all(outcome == "delivered" for t, outcome in outcomes if t <= 20.0)
+    assert all(outcome == "out_of_range" for t, outcome in outcomes if t > 25.0)
+    assert any(outcome == "out_of_range" for _, outcome in outcomes)
+
+
+def test_latency_delays_delivery(case1):
+    observer = RecordingObserver()
+    simulate(case1("radio.latency_s=1.5", "mission.t_max=12.0"), planner=toward((1.9, 2.3)), observer=observer,
+             mapping="none")
+    delivered = [(message.t_sent, t) for message, _, t, outcome in observer.of("message") if outcome == "delivered"]
+    assert delivered and all(t == pytest.approx(sent + 1.5) for sent, t in delivered)
+
+
+def test_timeout_is_a_failure_with_samples_up_to_t_max(case1):
+    result = simulate(case1("mission.t_max=12.5", "mission.robots=1"), planner=toward((0.0, 2.4)), mapping="none")
+    assert not result.found and result.t_found is None and result.tau is None
+    assert result.t_end == 12.5 and result.per_robot[0].samples_taken == 12
+    assert result.per_robot[0].distance_m == pytest.approx(1.25)
+
+
+def test_mapping_error_swarm_mean_and_finder(case1):
+    config = case1()
+    exact = simulate(config, planner=toward((1.9, 2.3)), fit_model=lambda X, y, params, warm_start=None: ExactModel(SignalField(config.world)))
+    assert exact.mapping_rmse == 0.0 and exact.mapping_rmse_finder == 0.0 and exact.mapping_robots == 5
+
+    class Zero:
+        def predict(self, points, return_std=False):
+            return np.zeros(len(points))
+
+    zero = simulate(config, planner=toward((1.9, 2.3)), fit_model=lambda *a, **k: Zero())
+    assert zero.mapping_rmse == pytest.approx(field_rms(config))
+    assert zero.mapping_rmse_finder == pytest.approx(field_rms(config))
+
+
+def test_planning_statistics_skip_first_decisions(case1):
+    result = simulate(case1(), planner=toward((1.9, 2.3)), mapping="none")
+    assert result.decisions == sum(r.decisions for r in result.per_robot)
+    assert len(result.planning_ms) == result.decisions - 5  # the toward planner reports 1 ms each
+    assert result.planning_ms_median == 1.0 and result.planning_ms_p95 == 1.0
+    assert result.max_samples == max(result.samples_seen) > 0
