@@ -109,7 +109,7 @@ class PlannerSection:
     sigma_grid: int = 25  # σ grid per axis over the reachable disk (spline-interpolated)
     hyper_maxiter: int = 30  # L-BFGS-B iterations per hyperparameter refit
     hyper_fit_points: int = 250  # likelihood maximized on an evenly thinned subset this big (0: all)
-    pending_tolerance: float = 1e-4  # relative prior residual below which a pending point is redundant
+    pending_merge: float = 0.125  # merge a leg's pending samples closer than this many length scales (0: exact)
 
     def _check(self):
         if self.lipschitz <= 0:
@@ -124,8 +124,8 @@ class PlannerSection:
             yield "optimizer_candidates", "must be >= 8"
         if self.sigma_grid < 5:
             yield "sigma_grid", "must be >= 5"
-        if not 0 <= self.pending_tolerance < 1:
-            yield "pending_tolerance", "must be in [0, 1)"
+        if not 0 <= self.pending_merge <= 1:
+            yield "pending_merge", "must be in [0, 1] (a fraction of the length scale)"
 
 
 @dataclass(frozen=True)

@@ -277,18 +277,22 @@ class PendingConditioned:
     kernel matrix on X^e is built by a block update of the data factor L:
         B = L⁻¹ K(X, P),  C = chol(K(P, P) + σ_n² I − BᵀB),
         σ_e²(x) = σ_f² − ‖L⁻¹k(X, x)‖² − ‖C⁻¹(k(P, x) − Bᵀ L⁻¹k(X, x))‖².
-    Pending samples are future noisy measurements, hence the σ_n² on their diagonal.
+    Pending samples are future noisy measurements, hence the σ_n² on their diagonal
+    (σ_n²/k for a pseudo-sample standing for k merged samples).
     """
 
-    def __init__(self, gp: GaussianProcess, pending: np.ndarray):
+    def __init__(self, gp: GaussianProcess, pending: np.ndarray, counts: np.ndarray | None = None):
+        """``counts[i]``: how many samples pending point i stands for (noise σ_n²/count)."""
         self.gp = gp
         self.P = np.ascontiguousarray(pending, dtype=float).reshape(-1, 2)
         if self.P.shape[0]:
             h = gp.hyper_
+            noise = h.noise_var if counts is None else h.noise_var / np.asarray(counts, dtype=float)
             self.B_ = sla.solve_triangular(gp.L_, gp.kernel(gp.X_, self.P), lower=True, check_finite=False)
             S = gp.kernel(self.P, self.P) - self.B_.T @ self.B_
-            S[np.diag_indices_from(S)] += h.noise_var
-            self.C_, _ = cholesky_with_jitter(0.5 * (S + S.T))
+            S = 0.5 * (S + S.T)
+            S[np.diag_indices_from(S)] += noise
+            self.C_, _ = cholesky_with_jitter(S)
 
     def std(self, Xq: np.ndarray) -> np.ndarray:
         """σ_e at Xq (m, 2), in signal units."""

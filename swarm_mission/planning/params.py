@@ -28,7 +28,7 @@ class PlannerParams:
     sigma_grid: int = 25
     hyper_maxiter: int = 30
     hyper_fit_points: int = 250
-    pending_tolerance: float = 1e-4
+    pending_merge: float = 0.125
 
     def __post_init__(self):
         if self.variant not in PLANNER_VARIANTS:
@@ -59,5 +59,5 @@ def params_from_config(config: MissionConfig, variant: str | None = None) -> Pla
         sigma_grid=p.sigma_grid,
         hyper_maxiter=p.hyper_maxiter,
         hyper_fit_points=p.hyper_fit_points,
-        pending_tolerance=p.pending_tolerance,
+        pending_merge=p.pending_merge,
     )

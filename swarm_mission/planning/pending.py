@@ -2,16 +2,17 @@
 
 Peers' planned legs give pending sample locations X̄_{-r} (one per sample a peer takes on
 its leg). With 99 peers that is ~2000 points, and conditioning exactly on all of them
-would cost far more than the data factorization itself. Two reductions keep it exact to a
-stated tolerance (docs/algorithm.md, docs/performance.md):
+costs far more than the data factorization itself (docs/performance.md). Two reductions:
 
-1. **Relevance**: a pending point whose prior correlation with every point of the
-   reachable disk is below ρ_min = 1e-4 (distance > ℓ√(2 ln 1/ρ_min) ≈ 4.3ℓ from the
-   disk) changes σ² there by at most ~ρ_min² σ_f²; it is dropped.
-2. **Redundancy**: pending samples 1/f s apart along a leg are nearly collinear copies of
-   each other at the kernel's length scale. A greedy pivoted Cholesky of the prior kernel
-   keeps points until every dropped one is predicted by the kept ones with relative
-   residual variance below ``pending_tolerance``.
+1. **Relevance** (exact to ~ρ_min): a pending point whose prior correlation with every
+   point of the reachable disk is below ρ_min = 1e-4 (farther than ℓ√(2 ln 1/ρ_min) ≈ 4.3ℓ
+   from the disk) changes σ² there by at most ~ρ_min² σ_f²: it is dropped.
+2. **Merging** (an approximation, measured): consecutive samples of a leg closer together
+   than ``spacing`` = ``pending_merge``·ℓ are replaced by one pseudo-sample at their
+   centroid carrying their count k, observed with noise σ_n²/k — k noisy samples at
+   (nearly) one place inform the GP like one sample with k-fold less noise. Dropping the
+   copies without lowering the noise would lose exactly that averaging, which matters when
+   σ² is near σ_n² (dense, noise-free data). ``pending_merge = 0`` keeps every sample.
 
 The optimizer then reads σ from a bicubic spline over the reachable disk's bounding box
 (``SigmaSpline``), exact at its nodes, with analytic gradients.
@@ -28,60 +29,56 @@ from scipy.interpolate import RectBivariateSpline
 from swarm_mission.types import PeerPlan
 
 from .acquisition import quadrature_count
-from .gp import GaussianProcess, PendingConditioned, se_kernel
+from .gp import GaussianProcess, PendingConditioned
 
 RELEVANCE_CORRELATION = 1e-4
+
+
+def _legs(peer_plans: Sequence[PeerPlan]):
+    for plan in peer_plans:
+        a = np.asarray(plan.leg_start, dtype=float)
+        b = np.asarray(plan.waypoint, dtype=float)
+        if a.shape == (2,) and b.shape == (2,) and np.all(np.isfinite(a)) and np.all(np.isfinite(b)):
+            yield a, b
 
 
 def pending_samples(peer_plans: Sequence[PeerPlan], speed: float, sensor_rate: float) -> np.ndarray:
     """Where each peer's samples will fall along its announced leg (u_j = j/n, j = 1..n)."""
     chunks = []
-    for plan in peer_plans:
-        a = np.asarray(plan.leg_start, dtype=float)
-        b = np.asarray(plan.waypoint, dtype=float)
-        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
-            continue
+    for a, b in _legs(peer_plans):
         n = int(quadrature_count(np.linalg.norm(b - a), speed, sensor_rate))
         u = np.arange(1, n + 1)[:, None] / n
         chunks.append(u * b + (1.0 - u) * a)
     return np.vstack(chunks) if chunks else np.zeros((0, 2))
 
 
-def relevant_pending(pending: np.ndarray, position, reach: float, length_scale: float) -> np.ndarray:
-    """Pending points within ℓ√(2 ln 1/ρ_min) of the reachable disk."""
-    if pending.shape[0] == 0:
-        return pending
+def merged_pending_samples(peer_plans: Sequence[PeerPlan], speed: float, sensor_rate: float,
+                           spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """Pending samples merged into pseudo-samples at most ``spacing`` apart: (points, counts).
+
+    Each leg's n samples are split into m = min(n, ⌈length / spacing⌉) runs of consecutive
+    samples; a run becomes its centroid with its count. spacing ≤ 0 keeps every sample."""
+    points, counts = [], []
+    for a, b in _legs(peer_plans):
+        length = float(np.linalg.norm(b - a))
+        n = int(quadrature_count(length, speed, sensor_rate))
+        u = np.arange(1, n + 1) / n
+        samples = u[:, None] * b + (1.0 - u[:, None]) * a
+        m = n if spacing <= 0 else int(min(n, max(1, math.ceil(length / spacing))))
+        for run in np.array_split(np.arange(n), m):
+            points.append(samples[run].mean(0))
+            counts.append(len(run))
+    if not points:
+        return np.zeros((0, 2)), np.zeros(0)
+    return np.array(points), np.array(counts, dtype=float)
+
+
+def relevant(points: np.ndarray, position, reach: float, length_scale: float) -> np.ndarray:
+    """Mask of the points within ℓ√(2 ln 1/ρ_min) of the reachable disk."""
+    if points.shape[0] == 0:
+        return np.zeros(0, dtype=bool)
     cutoff = reach + length_scale * math.sqrt(2.0 * math.log(1.0 / RELEVANCE_CORRELATION))
-    dist = np.linalg.norm(pending - np.asarray(position, dtype=float), axis=1)
-    return pending[dist <= cutoff]
-
-
-def thin_pending(pending: np.ndarray, signal_var: float, length_scale: float, tolerance: float) -> np.ndarray:
-    """Greedy pivoted Cholesky of the prior kernel: keep points until every other point's
-    relative residual variance is below ``tolerance`` (0 keeps every distinct point)."""
-    n = pending.shape[0]
-    if n <= 1 or tolerance <= 0:
-        return pending
-    sq = (pending * pending).sum(1)
-    scale = -0.5 / (length_scale * length_scale)
-    residual = np.full(n, signal_var)
-    factor = np.empty((min(n, 512), n))  # row k: the k-th pivot's column of the incomplete factor
-    chosen: list[int] = []
-    threshold = tolerance * signal_var
-    for k in range(factor.shape[0]):
-        i = int(np.argmax(residual))
-        if residual[i] <= threshold:
-            break
-        chosen.append(i)
-        d2 = np.maximum(sq + sq[i] - 2.0 * (pending @ pending[i]), 0.0)
-        col = signal_var * np.exp(scale * d2)
-        if k:
-            col -= factor[:k, i] @ factor[:k]
-        col *= 1.0 / math.sqrt(residual[i])
-        factor[k] = col
-        residual -= col * col
-        residual[i] = 0.0
-    return pending[np.sort(chosen)]
+    return np.linalg.norm(points - np.asarray(position, dtype=float), axis=1) <= cutoff
 
 
 class SigmaSpline:
@@ -120,13 +117,12 @@ class ExactSigma:
 
 
 def conditioned_model(gp: GaussianProcess, peer_plans: Sequence[PeerPlan], position, reach: float,
-                      speed: float, sensor_rate: float, tolerance: float) -> tuple[PendingConditioned, int, int]:
-    """The pending-conditioned model for σ; returns it, pending points used, pending points known."""
+                      speed: float, sensor_rate: float, merge: float) -> tuple[PendingConditioned, int, int]:
+    """The pending-conditioned model for σ; returns it, pseudo-samples used, pending samples known."""
     h = gp.hyper_
-    every = pending_samples(peer_plans, speed, sensor_rate)
-    relevant = relevant_pending(every, position, reach, h.length_scale)
-    kept = thin_pending(relevant, h.signal_var, h.length_scale, tolerance)
-    return PendingConditioned(gp, kept), kept.shape[0], every.shape[0]
+    points, counts = merged_pending_samples(peer_plans, speed, sensor_rate, merge * h.length_scale)
+    keep = relevant(points, position, reach, h.length_scale)
+    return PendingConditioned(gp, points[keep], counts[keep]), int(keep.sum()), int(counts.sum())
 
 
 def sigma_grid_size(box, length_scale: float, minimum: int, maximum: int = 97) -> int:

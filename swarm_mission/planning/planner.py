@@ -36,7 +36,7 @@ class Plan:
     acquisition: float = 0.0  # (αΩ + (1-α)βΣ)Γ at the waypoint
     samples_seen: int = 0
     samples_used: int = 0  # after down-sampling to N_max
-    pending_used: int = 0  # peers' pending samples σ was conditioned on (after reduction)
+    pending_used: int = 0  # pending (pseudo-)samples σ was conditioned on, after relevance and merging
     pending_known: int = 0  # peers' pending samples before reduction
     clipped: bool = False  # Sync only: the leg had to be shortened to stay in the arena
     hyper: GPHyper | None = None  # fitted GP hyperparameters: pass back as warm_start next time
@@ -222,7 +222,7 @@ def decide(position, X, y, peer_plans, params: PlannerParams, mission_time: floa
     else:
         peer_mean = peer_std = np.zeros(0)
     conditioned, pending_used, pending_known = conditioned_model(
-        gp, peers, position, params.reach, params.speed, params.sensor_rate, params.pending_tolerance)
+        gp, peers, position, params.reach, params.speed, params.sensor_rate, params.pending_merge)
     watch.lap("pending")
 
     (ax0, ax1), (ay0, ay1) = params.arena
