@@ -1,4 +1,9 @@
-"""The ``[sitl]`` section: how sitl_stub simulates the autopilots (owned by sitl_stub)."""
+"""The ``[sitl]`` section: how sitl_stub simulates the autopilots (owned by sitl_stub).
+
+Port layout (docs/sitl.md): vehicle with sysid ``s`` (1-based) listens for its autopilot link on
+UDP ``base_port + port_step * (s - 1)`` and for its swarm-radio link on that port ``+ 1``; the
+control interface is on ``base_port - 1`` and the ground endpoint's own socket on ``base_port - 2``.
+"""
 
 from __future__ import annotations
 
@@ -9,28 +14,54 @@ from dataclasses import dataclass
 class SitlSection:
     base_port: int = 14600  # vehicle i's autopilot link listens on base_port + port_step * (i - 1)
     port_step: int = 10
-    ground_url: str = "127.0.0.1:14550"  # the stub sends every vehicle's traffic here (SITL convention)
+    ground_url: str = "127.0.0.1:14550"  # the stub sends every vehicle's traffic here (SITL convention); "" = none
     speedup: float = 1.0
     gps_noise_m: float = 0.0  # σ of horizontal GPS noise, m
-    max_speed: float = 5.0  # horizontal speed limit, m/s
-    max_accel: float = 2.5  # horizontal acceleration limit, m/s²
-    max_climb: float = 2.5  # climb/descent rate limit, m/s
+    max_speed: float = 5.0  # horizontal speed limit, m/s (initial WPNAV_SPEED)
+    max_accel: float = 2.5  # horizontal acceleration limit, m/s² (initial WPNAV_ACCEL)
+    max_climb: float = 2.5  # climb/descent rate limit, m/s (initial WPNAV_SPEED_UP / _DN)
     home_spread_m: float = 3.0  # homes spread this far apart around the arena start
     signal_name: str = "SIGNAL"
     seed: int = 0
+    # --- added by sitl_stub (issue 4) ---
+    vehicles: int = 0  # vehicles per stub process; 0 = mission.robots
+    homes: tuple[tuple[float, float], ...] | None = None  # explicit homes (arena x, y); else derived from world.start(s)
+    signal_rate_hz: float = 0.0  # NAMED_VALUE_FLOAT/INT sensor rate (sim Hz); 0 = mission.sensor_rate
+    detector_name: str = "SRC_DET"  # NAMED_VALUE_INT: 1 while within world.detection_radius of the source
+    default_stream_hz: float = 0.0  # telemetry rate on the autopilot links before anyone asks (Copter: 0)
+    ground_stream_hz: float = 0.0  # same for the ground endpoint
+    physics_hz: float = 50.0  # kinematic step rate in sim time
+    disarm_delay_s: float = 10.0  # initial DISARM_DELAY: auto-disarm this long after landing (0: never)
+    rtl_alt_m: float = 15.0  # initial RTL_ALT
+    land_speed_m_s: float = 0.5  # initial LAND_SPEED
+    battery_capacity_mah: float = 5200.0
+    hover_current_a: float = 12.0  # battery drain while flying (idle current on the ground is 1.5 A)
 
     def _check(self):
-        if not 1024 <= self.base_port <= 65000:
-            yield "base_port", "must be in 1024..65000"
-        if self.port_step < 1:
-            yield "port_step", "must be >= 1"
+        if not 1026 <= self.base_port <= 65000:
+            yield "base_port", "must be in 1026..65000 (base_port - 2 is the ground socket)"
+        if self.port_step < 2:
+            yield "port_step", "must be >= 2 (each vehicle uses two ports)"
         if self.speedup <= 0:
             yield "speedup", "must be > 0"
-        for name in ("gps_noise_m", "home_spread_m"):
+        for name in ("gps_noise_m", "home_spread_m", "signal_rate_hz", "default_stream_hz", "ground_stream_hz",
+                     "disarm_delay_s", "rtl_alt_m"):
             if getattr(self, name) < 0:
                 yield name, "must be >= 0"
-        for name in ("max_speed", "max_accel", "max_climb"):
+        for name in ("max_speed", "max_accel", "max_climb", "physics_hz", "land_speed_m_s", "battery_capacity_mah"):
             if getattr(self, name) <= 0:
                 yield name, "must be > 0"
+        if self.vehicles < 0 or self.vehicles > 250:
+            yield "vehicles", "must be in 0..250"
         if not 1 <= len(self.signal_name) <= 10:
             yield "signal_name", "must be 1..10 characters (NAMED_VALUE_FLOAT name)"
+        if not 1 <= len(self.detector_name) <= 10:
+            yield "detector_name", "must be 1..10 characters (NAMED_VALUE_INT name)"
+        if self.ground_url and not _valid_hostport(self.ground_url):
+            yield "ground_url", "must be HOST:PORT (e.g. 127.0.0.1:14550) or empty"
+
+
+def _valid_hostport(text: str) -> bool:
+    text = text.split("://", 1)[-1]
+    host, _, port = text.rpartition(":")
+    return bool(host) and port.isdigit() and 0 < int(port) < 65536

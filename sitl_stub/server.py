@@ -1,0 +1,504 @@
+"""The stub: N simulated ArduCopters, the swarm radio and the ground endpoint in one select loop.
+
+Sockets (all UDP on ``host``, default 127.0.0.1; see docs/sitl.md):
+
+- vehicle ``s`` autopilot link: ``base_port + port_step*(s-1)``; the stub answers the last address
+  that talked to it (ArduPilot SITL's serial-over-UDP), and sends nothing before someone does;
+- vehicle ``s`` swarm link: that port ``+ 1``; what arrives is broadcast over the simulated radio;
+- control interface: ``base_port - 1`` (JSON over UDP, see ``control.py``);
+- ground endpoint: one socket on ``base_port - 2`` that sends every vehicle's traffic to
+  ``ground_url`` (and to any address that has sent to it) and takes commands from anywhere.
+
+The loop (``_serve``) is the only code that reads the wall clock; everything else runs on sim time.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import selectors
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from swarm_mission.config import MissionConfig
+from swarm_mission.geo import arena_frame
+
+from . import telemetry
+from .clock import SimClock
+from .control import ControlServer
+from .faults import FaultBook
+from .gcs_mavlink import Handler, named_value_float, named_value_int
+from .mavlink_endpoint import Channel, FrameParser, parse_hostport, send_to, udp_socket
+from .radio import Radio
+from .vehicle import Vehicle
+from .world import SignalField
+
+log = logging.getLogger("sitl_stub")
+MAX_GROUND_PEERS = 8
+
+
+@dataclass(frozen=True)
+class Endpoint:
+    sysid: int
+    autopilot_port: int
+    swarm_port: int
+    host: str = "127.0.0.1"
+
+    @property
+    def autopilot_url(self) -> str:
+        """What a pymavlink client passes to mavlink_connection()."""
+        return f"udpout:{self.host}:{self.autopilot_port}"
+
+    @property
+    def swarm_url(self) -> str:
+        return f"udpout:{self.host}:{self.swarm_port}"
+
+
+def homes_for(config: MissionConfig, n: int) -> list[tuple[float, float]]:
+    """Homes (arena x, y): sitl.homes, else world.starts, else a grid home_spread_m apart around world.start."""
+    sitl, world = config.sitl, config.world
+    if sitl.homes:
+        if len(sitl.homes) < n:
+            raise ValueError(f"sitl.homes has {len(sitl.homes)} entries for {n} vehicles")
+        return [tuple(map(float, h)) for h in sitl.homes[:n]]
+    spread = sitl.home_spread_m
+    if world.starts:
+        k = len(world.starts)
+        return [(world.starts[i % k][0] + spread * (i // k), world.starts[i % k][1]) for i in range(n)]
+    cols = math.ceil(math.sqrt(n))
+    rows = math.ceil(n / cols)
+    sx, sy = world.start_of(0)
+    return [(sx + spread * (i % cols - (cols - 1) / 2), sy + spread * (i // cols - (rows - 1) / 2)) for i in range(n)]
+
+
+class SimVehicle:
+    """Server-side record of one vehicle: its Vehicle, sockets, channels and seeded random streams."""
+
+    def __init__(self, vehicle: Vehicle, ep: Endpoint, seed: int, sitl, epoch_unix_s: float, t0: float):
+        self.vehicle = vehicle
+        self.ep = ep
+        s = vehicle.sysid
+        self.gps_rng = np.random.default_rng(np.random.SeedSequence([seed, s, 1]))
+        self.sensor_rng = np.random.default_rng(np.random.SeedSequence([seed, s, 2]))
+        self.fault_rng = np.random.default_rng(np.random.SeedSequence([seed, s, 3]))
+        self.noise_t = None
+        self.noise = (0.0, 0.0)
+        self.noise_geo = None
+        self.noise_ned = None
+        self.epoch = epoch_unix_s
+        self.agent = Channel("autopilot", s, sitl.default_stream_hz, telemetry.ALL_STREAMED)
+        self.ground = Channel("ground", s, sitl.ground_stream_hz, telemetry.ALL_STREAMED)
+        self.ap_addr = None
+        self.swarm_addr = None
+        self.ap_parser = FrameParser()
+        self.swarm_parser = FrameParser()
+        self.next_heartbeat = t0
+        self.next_sensor = t0
+        self.killed = False
+        self.radio_rx_dropped = 0
+
+    def unix_usec(self, t: float) -> int:
+        return int((self.epoch + t) * 1e6)
+
+
+class Stub:
+    """N simulated vehicles + radio + ground endpoint + control interface, one thread.
+
+    ``Stub(config, vehicles=None, speedup=None, base_port=None, ground_url=None, host="127.0.0.1",
+    control=True)``; ``start()`` binds every socket and serves in a background thread, ``run()``
+    serves in the calling thread, ``stop()`` ends either. Every public method is thread-safe.
+    """
+
+    def __init__(self, config: MissionConfig, vehicles: int | None = None, speedup: float | None = None,
+                 base_port: int | None = None, ground_url: str | None = None, host: str = "127.0.0.1",
+                 control: bool = True, epoch_unix_s: float | None = None):
+        self.config = config
+        sitl = config.sitl
+        self.n = int(vehicles or sitl.vehicles or config.mission.robots)
+        if not 1 <= self.n <= 250:
+            raise ValueError("vehicles must be in 1..250")
+        self.speedup = float(speedup if speedup is not None else sitl.speedup)
+        if self.speedup <= 0:
+            raise ValueError("speedup must be > 0")
+        self.base_port = int(base_port if base_port is not None else sitl.base_port)
+        self.port_step = sitl.port_step
+        if self.base_port - 2 < 1024 or self.base_port + self.port_step * (self.n - 1) + 1 > 65535:
+            raise ValueError("ports out of range for this base_port and vehicle count")
+        self.host = host
+        self.ground_dest = parse_hostport(sitl.ground_url if ground_url is None else ground_url)
+        self.frame = arena_frame(config.geo.origin_lat, config.geo.origin_lon, config.geo.origin_alt)
+        self.field = SignalField(config.world)
+        self.sensor_hz = sitl.signal_rate_hz or config.mission.sensor_rate
+        self.faults = FaultBook(config.faults)
+        self.radio = Radio(config.radio.range_m, config.radio.loss, config.radio.latency_s,
+                           np.random.default_rng(np.random.SeedSequence([sitl.seed, 0, 4])))
+        self.handler = Handler(self)
+        self._epoch = epoch_unix_s
+        self._lock = threading.RLock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._sel: selectors.BaseSelector | None = None
+        self._clock: SimClock | None = None
+        self._t = 0.0  # sim time of the vehicles' state
+        self._want_control = control
+        self.control: ControlServer | None = None
+        self.ground_peers: dict = {}
+        self.ground_parser = FrameParser()
+        self.counters = {"ground_rx": 0, "ground_tx": 0, "control_rx": 0}
+        self.vehicles: dict[int, SimVehicle] = {}
+        self._bound = False
+
+    # ------------------------------------------------------------- layout
+    def endpoint(self, sysid: int) -> Endpoint:
+        port = self.base_port + self.port_step * (sysid - 1)
+        return Endpoint(sysid, port, port + 1, self.host)
+
+    def endpoints(self) -> list[Endpoint]:
+        return [self.endpoint(s) for s in range(1, self.n + 1)]
+
+    @property
+    def control_port(self) -> int:
+        return self.base_port - 1
+
+    @property
+    def ground_port(self) -> int:
+        return self.base_port - 2
+
+    # ---------------------------------------------------------- lifecycle
+    def _bind(self) -> None:
+        if self._bound:
+            return
+        wall = time.monotonic()
+        self._clock = SimClock(self.speedup, wall)
+        epoch = time.time() if self._epoch is None else self._epoch
+        sel = selectors.DefaultSelector()
+        socks = []
+        try:
+            for ep, home in zip(self.endpoints(), homes_for(self.config, self.n)):
+                v = Vehicle(ep.sysid, home, self.frame, self.config.sitl, 0.0)
+                sv = SimVehicle(v, ep, self.config.sitl.seed, self.config.sitl, epoch, 0.0)
+                sv.ap_sock = udp_socket(self.host, ep.autopilot_port)
+                socks.append(sv.ap_sock)
+                sv.swarm_sock = udp_socket(self.host, ep.swarm_port)
+                socks.append(sv.swarm_sock)
+                sel.register(sv.ap_sock, selectors.EVENT_READ, ("ap", sv))
+                sel.register(sv.swarm_sock, selectors.EVENT_READ, ("swarm", sv))
+                self.vehicles[ep.sysid] = sv
+            self.ground_sock = udp_socket(self.host, self.ground_port)
+            socks.append(self.ground_sock)
+            sel.register(self.ground_sock, selectors.EVENT_READ, ("ground", None))
+            if self._want_control:
+                self.control = ControlServer(self, udp_socket(self.host, self.control_port))
+                socks.append(self.control.sock)
+                sel.register(self.control.sock, selectors.EVENT_READ, ("control", None))
+        except OSError:
+            for s in socks:
+                s.close()
+            sel.close()
+            self.vehicles.clear()
+            raise
+        self._sel = sel
+        self._bound = True
+
+    def start(self) -> "Stub":
+        """Bind every socket (raises OSError if a port is taken) and serve in a daemon thread."""
+        self._bind()
+        self._thread = threading.Thread(target=self._serve, name="sitl-stub", daemon=True)
+        self._thread.start()
+        return self
+
+    def run(self) -> None:
+        """Serve in the calling thread until stop()."""
+        self._bind()
+        self._serve()
+
+    def stop(self, timeout: float = 5.0) -> None:
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout)
+        self._thread = None
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *exc):
+        self.stop()
+
+    def _close(self) -> None:
+        if self._sel is not None:
+            for key in list(self._sel.get_map().values()):
+                key.fileobj.close()
+            self._sel.close()
+            self._sel = None
+
+    # -------------------------------------------------------- public API
+    def sim_time(self) -> float:
+        """Current sim time, seconds since start (0 before start)."""
+        clock = self._clock
+        return clock.sim_at(time.monotonic()) if clock is not None else 0.0
+
+    def wait_sim(self, seconds: float, timeout: float | None = None) -> bool:
+        """Block until ``seconds`` more sim time has passed (False if the wall ``timeout`` came first)."""
+        end = self.sim_time() + seconds
+        wall_end = None if timeout is None else time.monotonic() + timeout
+        while self.sim_time() < end:
+            if wall_end is not None and time.monotonic() > wall_end:
+                return False
+            time.sleep(min(0.01, max(0.0, (end - self.sim_time()) / self.speedup)))
+        return True
+
+    def true_position(self, sysid: int) -> tuple[float, float, float]:
+        """Ground truth (arena x, y, z in metres; z above the ground/home level)."""
+        with self._lock:
+            return tuple(self.vehicles[sysid].vehicle.pos)
+
+    def vehicle_state(self, sysid: int) -> dict:
+        with self._lock:
+            sv = self.vehicles[sysid]
+            v = sv.vehicle
+            return {"sysid": sysid, "t": v.t, "position": tuple(v.pos), "velocity": tuple(v.vel),
+                    "home": v.home, "mode": v.mode, "armed": v.armed, "landed": v.land_complete,
+                    "dead": v.dead, "battery": v.battery_remaining(),
+                    "autopilot_client": sv.ap_addr, "swarm_client": sv.swarm_addr,
+                    "autopilot_bad_frames": sv.ap_parser.bad_frames, "swarm_bad_frames": sv.swarm_parser.bad_frames}
+
+    def inject_fault(self, kind: str, vehicle: int, *, at: float | None = None, duration: float | None = None,
+                     fraction: float | None = None, links=None) -> int:
+        """Add a fault (kill | freeze | drop | deny_arm) from sim time ``at`` (default: now); returns its id."""
+        with self._lock:
+            if vehicle not in self.vehicles and self._bound:
+                raise ValueError(f"no vehicle with sysid {vehicle}")
+            start = self.sim_time() if at is None else float(at)
+            fault = self.faults.add(kind, vehicle, start, duration, fraction, links)
+            self._apply_kills(self.sim_time())
+            return fault.id
+
+    def clear_faults(self, vehicle: int | None = None, fault_id: int | None = None) -> int:
+        with self._lock:
+            return self.faults.clear(vehicle, fault_id)
+
+    def set_speedup(self, speedup: float) -> None:
+        with self._lock:
+            self._clock.set_speedup(speedup, time.monotonic())
+            self.speedup = float(speedup)
+
+    def stats(self) -> dict:
+        with self._lock:
+            return {"sim_time": self.sim_time(), "speedup": self.speedup, "vehicles": self.n,
+                    "radio": self.radio.stats_dict(), "radio_pending": self.radio.pending(),
+                    "ground_bad_frames": self.ground_parser.bad_frames, "handler_errors": self.handler.errors,
+                    **self.counters,
+                    "per_vehicle": {s: {"ap_tx": sv.agent.tx, "ap_rx": sv.agent.rx, "ground_tx": sv.ground.tx,
+                                        "ground_rx": sv.ground.rx, "ap_bad": sv.ap_parser.bad_frames,
+                                        "swarm_bad": sv.swarm_parser.bad_frames,
+                                        "radio_rx_dropped": sv.radio_rx_dropped}
+                                    for s, sv in self.vehicles.items()},
+                    "faults": [f.as_dict() for f in self.faults.all()]}
+
+    # ------------------------------------------------ hooks for Handler
+    def now(self, sv) -> float:
+        return sv.vehicle.t
+
+    def arm_denied(self, sysid: int) -> bool:
+        return self.faults.arm_denied(sysid, self._t)
+
+    def param_changed(self, sv, name: str) -> None:
+        pass
+
+    # --------------------------------------------------------- sending
+    def _link_blocked(self, sv, link: str) -> bool:
+        if self.faults.silenced(sv.vehicle.sysid, link, self._t):
+            return True
+        frac = self.faults.drop_fraction(sv.vehicle.sysid, link, self._t)
+        return frac > 0 and sv.fault_rng.random() < frac
+
+    def send(self, sv, chan: Channel, msg) -> None:
+        """Pack ``msg`` on ``chan``'s codec and send it to that link's destination(s)."""
+        if sv.vehicle.dead:
+            return
+        if chan is sv.agent:
+            if sv.ap_addr is None:
+                return
+            data = chan.enc.pack(msg)
+            if not self._link_blocked(sv, "autopilot") and send_to(sv.ap_sock, data, sv.ap_addr):
+                chan.tx += 1
+        else:
+            data = chan.enc.pack(msg)
+            if self._link_blocked(sv, "ground"):
+                return
+            dests = list(self.ground_peers)
+            if self.ground_dest is not None and self.ground_dest not in self.ground_peers:
+                dests.append(self.ground_dest)
+            for addr in dests:
+                if send_to(self.ground_sock, data, addr):
+                    chan.tx += 1
+                    self.counters["ground_tx"] += 1
+
+    def _send_both(self, sv, build) -> None:
+        for chan in (sv.agent, sv.ground):
+            msg = build(chan.enc)
+            if msg is not None:
+                self.send(sv, chan, msg)
+
+    # ------------------------------------------------------------ loop
+    def _apply_kills(self, t: float) -> None:
+        for sv in self.vehicles.values():
+            if not sv.killed and self.faults.killed(sv.vehicle.sysid, t):
+                sv.killed = True
+                sv.vehicle.kill()
+                log.info("vehicle %d killed at t=%.2f", sv.vehicle.sysid, t)
+
+    def _tick(self, t: float) -> None:
+        """Advance the world to sim time ``t`` and send whatever is due."""
+        self._apply_kills(t)
+        for sv in self.vehicles.values():
+            sv.vehicle.step(t)
+        self._t = t
+        for sv in self.vehicles.values():
+            self._flush_outbox(sv, t)
+            if sv.vehicle.dead:
+                continue
+            if t >= sv.next_heartbeat:
+                sv.next_heartbeat = max(sv.next_heartbeat + 1.0, t - 0.5)
+                self._send_both(sv, lambda enc: telemetry.heartbeat(sv, enc, t))
+            for chan in (sv.agent, sv.ground):
+                for msgid in chan.due(t):
+                    msg = telemetry.build(msgid, sv, chan.enc, t)
+                    if msg is not None:
+                        self.send(sv, chan, msg)
+            if self.sensor_hz > 0 and t >= sv.next_sensor:
+                sv.next_sensor = max(sv.next_sensor + 1.0 / self.sensor_hz, t - 0.5 / self.sensor_hz)
+                self._sense(sv, t)
+        self._deliver_radio(t)
+
+    def _sense(self, sv, t: float) -> None:
+        v = sv.vehicle
+        xy = (v.pos[0], v.pos[1])
+        value = float(self.field(xy))
+        noise = self.config.world.sensor_noise
+        if noise > 0:
+            value += float(sv.sensor_rng.normal(0.0, noise))
+        detected = 1 if self.field.within_detection(xy) else 0
+        sitl = self.config.sitl
+        self._send_both(sv, lambda enc: named_value_float(enc, t, sitl.signal_name, value))
+        self._send_both(sv, lambda enc: named_value_int(enc, t, sitl.detector_name, detected))
+
+    def _flush_outbox(self, sv, t: float) -> None:
+        box = sv.vehicle.outbox
+        while box:
+            item = box.pop(0)
+            if item[0] == "heartbeat":
+                self._send_both(sv, lambda enc: telemetry.heartbeat(sv, enc, t))
+            elif item[0] == "statustext":
+                _, sev, text = item
+                self._send_both(sv, lambda enc: enc.statustext_encode(sev, text.encode()[:50]))
+
+    def _deliver_radio(self, t: float) -> None:
+        for receiver, sender, data, _t_sent in self.radio.due(t):
+            rv = self.vehicles.get(receiver)
+            if rv is None or rv.swarm_addr is None or rv.vehicle.dead or self._link_blocked(rv, "swarm"):
+                if rv is not None:
+                    rv.radio_rx_dropped += 1
+                continue
+            send_to(rv.swarm_sock, data, rv.swarm_addr)
+
+    def _serve(self) -> None:
+        # One tick (physics + due messages for every vehicle) per tick_dt of sim time, but never more
+        # often than every 5 ms of wall time; radio deliveries are served on their own due times.
+        tick_dt = max(1.0 / self.config.sitl.physics_hz, 0.005 * self.speedup)
+        next_tick = 0.0
+        try:
+            while not self._stop.is_set():
+                t = self._clock.sim_at(time.monotonic())
+                with self._lock:
+                    if t >= next_tick:
+                        self._tick(t)
+                        tick_dt = max(1.0 / self.config.sitl.physics_hz, 0.005 * self.speedup)
+                        next_tick = max(next_tick + tick_dt, t)
+                    self._deliver_radio(t)
+                    nxt = next_tick
+                    nd = self.radio.next_due()
+                    if nd is not None:
+                        nxt = min(nxt, nd)
+                timeout = min(0.05, max(0.0, self._clock.wall_at(nxt) - time.monotonic()))
+                for key, _ in self._sel.select(timeout):
+                    self._readable(key)
+        except Exception:
+            log.exception("sitl_stub loop crashed")
+            raise
+        finally:
+            self._close()
+
+    def _readable(self, key) -> None:
+        kind, sv = key.data
+        sock = key.fileobj
+        for _ in range(256):  # drain, but let the clock advance under a flood
+            try:
+                data, addr = sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:  # e.g. ECONNREFUSED reported for an earlier send
+                continue
+            with self._lock:
+                if kind == "ap":
+                    self._from_autopilot_client(sv, data, addr)
+                elif kind == "swarm":
+                    self._from_swarm_client(sv, data, addr)
+                elif kind == "ground":
+                    self._from_ground(data, addr)
+                else:
+                    self.counters["control_rx"] += 1
+                    self.control.handle(data, addr)
+
+    def _from_autopilot_client(self, sv, data: bytes, addr) -> None:
+        if sv.vehicle.dead:
+            return
+        msgs = sv.ap_parser.parse(data)
+        if not msgs:
+            return
+        sv.ap_addr = addr  # udpin: answer whoever talked last
+        if self._link_blocked(sv, "autopilot"):
+            return
+        for msg in msgs:
+            sv.agent.rx += 1
+            self.handler.handle(sv, sv.agent, msg)
+        self._flush_outbox(sv, self._t)
+
+    def _from_swarm_client(self, sv, data: bytes, addr) -> None:
+        if sv.vehicle.dead:
+            return
+        msgs = sv.swarm_parser.parse(data)
+        if not msgs:
+            return
+        sv.swarm_addr = addr
+        if self._link_blocked(sv, "swarm"):
+            return
+        raw = b"".join(bytes(m.get_msgbuf()) for m in msgs)  # the frames exactly as received
+        positions = {s: tuple(o.vehicle.pos) for s, o in self.vehicles.items()}
+        alive = [s for s, o in self.vehicles.items() if not o.vehicle.dead and s != sv.vehicle.sysid]
+        self.radio.transmit(sv.vehicle.sysid, raw, self._t, positions, alive)
+
+    def _from_ground(self, data: bytes, addr) -> None:
+        msgs = self.ground_parser.parse(data)
+        if not msgs:
+            return
+        self.counters["ground_rx"] += 1
+        if addr != self.ground_dest and addr not in self.ground_peers and len(self.ground_peers) < MAX_GROUND_PEERS:
+            self.ground_peers[addr] = True
+        for msg in msgs:
+            target = getattr(msg, "target_system", 0)
+            targets = self.vehicles.values() if not target else \
+                ([self.vehicles[target]] if target in self.vehicles else [])
+            for sv in targets:
+                if sv.vehicle.dead or self._link_blocked(sv, "ground"):
+                    continue
+                sv.ground.rx += 1
+                self.handler.handle(sv, sv.ground, msg)
+                self._flush_outbox(sv, self._t)
+
+
+__all__ = ["Endpoint", "Stub", "homes_for", "mav"]
