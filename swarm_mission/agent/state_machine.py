@@ -478,6 +478,8 @@ def on_landed(state: MissionState, event: Landed) -> Result:
 def on_disarmed(state: MissionState, event: Disarmed) -> Result:
     if state.phase in (Phase.RETURNING, Phase.LANDING, Phase.LANDED):
         return _terminal(state, "disarmed")
+    if state.phase is Phase.OPERATOR_CONTROL:  # the pilot landed it: their call, not a fault
+        return _terminal(replace(state, ending=state.ending or "pilot took over"), "disarmed under operator control")
     return _fail(state, f"disarmed unexpectedly in {state.phase.value}")
 
 
