@@ -223,6 +223,11 @@ class Arm:
 
 @dataclass(frozen=True)
 class Takeoff:
+    """Get to ``altitude_m`` (above the arena origin). The shell sends MAV_CMD_NAV_TAKEOFF when
+    the vehicle is landed; when it is already airborne (a resume after a link loss or a pilot's
+    intervention) it climbs with a position target instead, since ArduPilot refuses a takeoff in
+    the air. A TAKEOFF "timeout" means the altitude was not reached in time."""
+
     altitude_m: float
 
 
@@ -421,8 +426,9 @@ def on_link_restored(state: MissionState, event: LinkRestored) -> Result:
         return _fail(state, f"link restored, vehicle disarmed (was {resume.value})")
     if mode != GUIDED:  # the autopilot's own failsafe (RTL, LAND), or a pilot
         return on_mode_in_flight(replace(state, resume=resume), ModeChanged(mode))
-    if resume is Phase.TAKING_OFF:  # a takeoff may be under way: wait for the altitude (or its timeout)
-        return _go(state, resume, "link restored: waiting for the takeoff altitude", attempts=0, resume=None)
+    if resume is Phase.TAKING_OFF:  # the command may have been lost: ask again (see Takeoff)
+        return _go(state, resume, "link restored: resuming the takeoff", Takeoff(state.rules.altitude_m),
+                   attempts=0, resume=None)
     if resume is Phase.FIRST_DECISION:
         return _start_planning(state, Phase.FIRST_DECISION, "link restored: first decision again", first=True)
     return _start_planning(state, Phase.PLANNING, "link restored: re-planning from here", first=False)

@@ -93,7 +93,7 @@ CASES = [
      [StartPlanning(5, False)]),
     (at(P.LINK_LOST_HOLD, resume=P.FIRST_DECISION, plan_request=1), LinkRestored("GUIDED", True), P.FIRST_DECISION,
      [StartPlanning(2, True)]),
-    (at(P.LINK_LOST_HOLD, resume=P.TAKING_OFF), LinkRestored("GUIDED", True), P.TAKING_OFF, []),
+    (at(P.LINK_LOST_HOLD, resume=P.TAKING_OFF), LinkRestored("GUIDED", True), P.TAKING_OFF, [Takeoff(14.0)]),
     (at(P.LINK_LOST_HOLD, resume=P.TAKING_OFF), LinkRestored("GUIDED", False), P.ARMING, [Arm()]),
     (at(P.LINK_LOST_HOLD, resume=P.TRANSIT), LinkRestored("GUIDED", False), P.FAILED,
      [MissionEnded(False, "link restored, vehicle disarmed (was transit)")]),
