@@ -442,6 +442,11 @@ class TunnelReceiver:
     def counters(self) -> TunnelCounters:
         return TunnelCounters(**self._counts)
 
+    @property
+    def remembered_batches(self) -> int:
+        """How many batch records are held (never more than ``max_batches``)."""
+        return len(self._batches)
+
     def feed(self, payload: bytes | bytearray | memoryview | Sequence[int], payload_type: int | None = None) -> list[TunnelEvent]:
         """Take one TUNNEL payload (already cut to payload_length); return the events it yields.
 

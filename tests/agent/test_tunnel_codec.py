@@ -199,7 +199,7 @@ def test_memory_is_bounded_and_old_batches_are_evicted():
     for batch in range(50):
         for frame in encode_update(_update(n=3, batch=batch, stamp=batch), ARENA):
             receiver.feed(frame)
-    assert len(receiver._batches) == 8 and receiver.counters.evicted_batches == 42
+    assert receiver.remembered_batches == 8 and receiver.counters.evicted_batches == 42
 
 
 def test_stale_plans_are_not_delivered_but_their_observations_are():
