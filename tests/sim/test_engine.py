@@ -123,3 +123,19 @@ def test_planning_statistics_skip_first_decisions(case1):
     assert len(result.planning_ms) == result.decisions - 5  # the toward planner reports 1 ms each
     assert result.planning_ms_median == 1.0 and result.planning_ms_p95 == 1.0
     assert result.max_samples == max(result.samples_seen) > 0
+
+
+def test_observer_sees_the_mission_from_start_to_end(case1):
+    from swarm_mission.observe.base import MissionObserver, NullObserver
+
+    assert isinstance(NullObserver(), MissionObserver) and isinstance(RecordingObserver(), MissionObserver)
+    observer = RecordingObserver()
+    result = simulate(case1(), planner=toward((1.9, 2.3)), observer=observer, mapping="none")
+    kinds = [kind for kind, _ in observer.events]
+    assert kinds[0] == "mission_start" and kinds[-1] == "mission_end" and kinds.count("found") == 1
+    assert observer.of("mission_start")[0][1] == 5
+    (robot, t, position), = observer.of("found")
+    assert (robot, t) == (result.finder, result.t_found)
+    assert math.hypot(position[0] - 1.9, position[1] - 2.3) <= 0.05 + 1e-9
+    assert len(observer.of("observation")) == sum(r.samples_taken for r in result.per_robot)
+    assert len(observer.of("plan")) == result.decisions
