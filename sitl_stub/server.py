@@ -480,7 +480,8 @@ class Stub:
         raw = b"".join(bytes(m.get_msgbuf()) for m in msgs)  # the frames exactly as received
         positions = {s: tuple(o.vehicle.pos) for s, o in self.vehicles.items()}
         alive = [s for s, o in self.vehicles.items() if not o.vehicle.dead and s != sv.vehicle.sysid]
-        self.radio.transmit(sv.vehicle.sysid, raw, self._t, positions, alive)
+        t_now = max(self._t, self.sim_time())  # latency counts from arrival, not from the last tick
+        self.radio.transmit(sv.vehicle.sysid, raw, t_now, positions, alive)
 
     def _from_ground(self, data: bytes, addr) -> None:
         msgs = self.ground_parser.parse(data)
