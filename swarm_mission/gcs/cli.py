@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
 
@@ -33,7 +34,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def limit_blas_threads() -> None:
+    """One BLAS thread per process unless the user says otherwise (SWARM_MISSION_BLAS_THREADS).
+
+    Agents, simulator workers and the stub run side by side; multithreaded OpenBLAS on small
+    GP matrices then oversubscribes the cores and busy-waits: a 250-point likelihood took
+    90 ms instead of 3 ms on this 2-core machine under load (docs/performance.md).
+    """
+    threads = os.environ.get("SWARM_MISSION_BLAS_THREADS", "1")
+    for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(name, threads)  # inherited by worker processes
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - a core dependency; the env vars still apply
+        return
+    threadpool_limits(int(threads))
+
+
 def main(argv: list[str] | None = None) -> int:
+    limit_blas_threads()
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

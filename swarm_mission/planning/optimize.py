@@ -101,9 +101,11 @@ def maximize_in_disk(f: Objective, position, reach: float, box, candidates: int 
         v, g = f(x.reshape(1, 2), grad=True)
         return -float(v[0]), -g[0]
 
+    # SLSQP's ftol is absolute: ask for 1e-6 of the scale of the objective.
+    ftol = 1e-6 * max(abs(best_v), 1e-300)
     for idx in _distinct_best(pool, values, starts, reach / 20.0):
         result = minimize(negative, pool[idx], jac=True, method="SLSQP", bounds=[(bx0, bx1), (by0, by1)],
-                          constraints=[constraint], options={"maxiter": 25, "ftol": 1e-10})
+                          constraints=[constraint], options={"maxiter": 30, "ftol": ftol})
         evaluations += int(result.nfev)
         x = project_into_disk(result.x, x_r, reach, box)
         v = float(f(x)[0])
