@@ -304,16 +304,21 @@ class Stub:
         return sv.vehicle.t
 
     def arm_denied(self, sysid: int) -> bool:
-        return self.faults.arm_denied(sysid, self._t)
+        return self.faults.arm_denied(sysid, self._fault_time())
 
     def param_changed(self, sv, name: str) -> None:
         pass
 
     # --------------------------------------------------------- sending
+    def _fault_time(self) -> float:
+        """Sim time for fault windows: now, not the last tick (a fault injected just now applies at once)."""
+        return max(self._t, self.sim_time())
+
     def _link_blocked(self, sv, link: str) -> bool:
-        if self.faults.silenced(sv.vehicle.sysid, link, self._t):
+        t = self._fault_time()
+        if self.faults.silenced(sv.vehicle.sysid, link, t):
             return True
-        frac = self.faults.drop_fraction(sv.vehicle.sysid, link, self._t)
+        frac = self.faults.drop_fraction(sv.vehicle.sysid, link, t)
         return frac > 0 and sv.fault_rng.random() < frac
 
     def send(self, sv, chan: Channel, msg) -> None:
