@@ -117,7 +117,7 @@ def run(samples: int, peers: int, decisions: int = 10, seed: int = 0, config_pat
     rng = np.random.default_rng(seed)
     X_all, y_all, ends = realistic_legs(params, field, samples + 40 * decisions, rng)
     peer_plans = random_peer_legs(params, peers, rng)
-    times, gaps, used, pending, hyper, fit_ms = [], [], [], [], None, []
+    times, gaps, used, pending, hyper, stages = [], [], [], [], None, []
     window_ends = [e for e in ends if e[1] >= samples][:decisions]
     for robot, end, position in window_ends:
         X, y = X_all[end - samples : end], y_all[end - samples : end]
@@ -126,7 +126,7 @@ def run(samples: int, peers: int, decisions: int = 10, seed: int = 0, config_pat
         plan = decision.plan
         hyper = plan.hyper
         times.append(plan.timings_ms["total"])
-        fit_ms.append(plan.timings_ms.get("fit", 0.0))
+        stages.append(plan.timings_ms)
         used.append(plan.samples_used)
         pending.append(plan.pending_used)
         if gap:
@@ -140,7 +140,8 @@ def run(samples: int, peers: int, decisions: int = 10, seed: int = 0, config_pat
         "variant": params.variant,
         "median_ms": round(median_ms, 3),
         "p95_ms": round(float(np.percentile(times, 95)), 3),
-        "fit_median_ms": round(float(np.median(fit_ms)), 3),
+        "stages_median_ms": {k: round(float(np.median([s.get(k, 0.0) for s in stages])), 3)
+                             for k in ("fit", "x_star", "pending", "sigma_grid", "optimize")},
         "cholesky_ms": round(cholesky_ms, 3),
         "ratio_to_cholesky": round(median_ms / cholesky_ms, 2),
         "optimality_gap_median": round(float(np.median(gaps)), 5) if gaps else None,
