@@ -9,6 +9,7 @@ from typing import Iterable, Literal
 
 from .agent import AgentSection
 from .loader import ConfigError, apply_overrides, build, read_toml
+from .security import SecuritySection
 from .sitl import SitlSection
 
 Point = tuple[float, float]
@@ -194,6 +195,7 @@ class MissionConfig:
     geo: GeoSection = field(default_factory=GeoSection)
     sitl: SitlSection = field(default_factory=SitlSection)
     agent: AgentSection = field(default_factory=AgentSection)
+    security: SecuritySection = field(default_factory=SecuritySection)
     faults: tuple[FaultSpec, ...] = ()
     name: str = ""
     source_path: str = ""
