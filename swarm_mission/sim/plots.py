@@ -58,8 +58,8 @@ def trajectories(config_path: str, overrides: Sequence[str], examples: Sequence[
         for robot in result["per_robot"]:
             pts = np.array([(x, y) for _, x, y in robot.get("path", [])])
             if len(pts):
-                ax.plot(pts[:, 0], pts[:, 1], lw=0.8, label=f"robot {robot['robot']}")
-                ax.plot(pts[-1, 0], pts[-1, 1], "o", ms=3)
+                (line,) = ax.plot(pts[:, 0], pts[:, 1], lw=0.8, label=f"robot {robot['robot']}")
+                ax.plot(pts[-1, 0], pts[-1, 1], "o", ms=3, color=line.get_color())
         sx, sy = config.world.source
         ax.add_patch(plt.Circle((sx, sy), config.world.detection_radius, color="tab:green", fill=False, lw=1.5))
         ax.plot(sx, sy, "x", color="tab:green")
