@@ -26,6 +26,15 @@ class AgentSection:
     kf_velocity_sigma_ms: float = 0.5  # σ of its velocity
     kf_gate_probability: float = 0.9999  # chi-square gate: innovations beyond this quantile are outliers
     kf_reset_after: int = 5  # consecutive rejected fixes before the filter re-initializes on the fix
+    # --- added by the agent shell (issue 5) ---
+    connect_timeout_s: float = 10.0  # wall s: no HEARTBEAT from the vehicle this long -> "unreachable", exit 2
+    compid: int = 191  # the agent's own component id (MAV_COMP_ID_ONBOARD_COMPUTER)
+    position_rate_hz: float = 10.0  # GLOBAL_POSITION_INT rate asked of the autopilot (Hz of its clock)
+    takeoff_timeout_s: float = 30.0  # autopilot-clock s: the takeoff altitude not reached this long -> a timeout
+    waypoint_resend_s: float = 3.0  # autopilot-clock s without getting closer to the target -> send it again
+    found_repeats: int = 3  # FOUND is broadcast this many times (the radio may lose one)
+    signal_name: str = "SIGNAL"  # NAMED_VALUE_FLOAT carrying the signal-sensor reading
+    detector_name: str = "SRC_DET"  # NAMED_VALUE_INT: 1 when the source detector confirms the source
 
     def _check(self):
         if self.altitude_min_m >= self.altitude_max_m:
@@ -53,6 +62,16 @@ class AgentSection:
             yield "kf_gate_probability", "must be in (0, 1)"
         if self.kf_reset_after < 1:
             yield "kf_reset_after", "must be >= 1"
+        for name in ("connect_timeout_s", "position_rate_hz", "takeoff_timeout_s", "waypoint_resend_s"):
+            if not getattr(self, name) > 0:
+                yield name, "must be > 0"
+        if not 1 <= self.compid <= 255:
+            yield "compid", "must be in 1..255"
+        if self.found_repeats < 1:
+            yield "found_repeats", "must be >= 1"
+        for name in ("signal_name", "detector_name"):
+            if not 1 <= len(getattr(self, name)) <= 10:
+                yield name, "must be 1..10 characters (a NAMED_VALUE name)"
 
     def altitude_of(self, sysid: int) -> float:
         """The vehicle's own flight level (m above the arena origin), layered by sysid."""

@@ -29,8 +29,20 @@ class MissionObserver(Protocol):
     def on_found(self, robot: int, t: float, position: Any) -> None:
         """``robot`` came within ε of the source at ``t`` (the mission ends)."""
 
+    def on_model(self, robot: int, t: float, X: Any, y: Any, hyper: Any) -> None:
+        """After a model-based replan of ``robot`` at ``t``: the data it planned with (``X`` (n, 2),
+        ``y`` (n,): read-only views, valid during the call) and the GP hyperparameters it fitted
+        (``planning.gp.GPHyper``), so an observer can draw the robot's model without refitting.
+        Called outside the planner's timings; an observer that draws it bounds its own cost."""
+
     def on_mission_end(self, result: Any) -> None:
         """Once, with the mission's result (``swarm_mission.sim.result.MissionResult``)."""
+
+    def on_state(self, robot: int, t: float, phase: str, reason: str) -> None:
+        """A mission agent's state machine changed phase (``phase``: the new phase's name) at mission time ``t``."""
+
+    def on_event(self, robot: int, t: float, text: str) -> None:
+        """Something worth a line in the event log: a command rejected, a failsafe, a peer expired, ..."""
 
 
 class NullObserver:
@@ -51,7 +63,16 @@ class NullObserver:
     def on_found(self, robot: int, t: float, position: Any) -> None:
         pass
 
+    def on_model(self, robot: int, t: float, X: Any, y: Any, hyper: Any) -> None:
+        pass
+
     def on_mission_end(self, result: Any) -> None:
+        pass
+
+    def on_state(self, robot: int, t: float, phase: str, reason: str) -> None:
+        pass
+
+    def on_event(self, robot: int, t: float, text: str) -> None:
         pass
 
 
@@ -78,6 +99,12 @@ class RecordingObserver(NullObserver):
 
     def on_mission_end(self, result):
         self.events.append(("mission_end", (result,)))
+
+    def on_state(self, robot, t, phase, reason):
+        self.events.append(("state", (robot, t, phase, reason)))
+
+    def on_event(self, robot, t, text):
+        self.events.append(("event", (robot, t, text)))
 
     def of(self, name: str) -> list[tuple]:
         return [args for kind, args in self.events if kind == name]

@@ -1,0 +1,77 @@
+"""One agent's final, JSON-able summary (for the orchestrator's summary.json)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+
+@dataclass
+class PlanningTimes:
+    """Wall-clock planning times (ms) of every decision."""
+
+    times_ms: list = field(default_factory=list)
+    first_decisions: int = 0
+
+    def add(self, total_ms: float, first: bool) -> None:
+        if math.isfinite(total_ms):
+            self.times_ms.append(float(total_ms))
+        self.first_decisions += int(first)
+
+    def as_dict(self) -> dict:
+        t = sorted(self.times_ms)
+        if not t:
+            return {"count": 0, "first_decisions": self.first_decisions}
+        return {"count": len(t), "first_decisions": self.first_decisions, "mean_ms": sum(t) / len(t),
+                "median_ms": t[len(t) // 2], "max_ms": t[-1], "total_ms": sum(t), "times_ms": [round(v, 2) for v in
+                                                                                               self.times_ms]}
+
+
+@dataclass
+class AgentSummary:
+    sysid: int
+    final_phase: str | None = None
+    success: bool = False
+    reason: str = ""
+    error: str = ""  # set when the agent could not run (unreachable vehicle, a crash)
+    found: bool = False  # this agent's mission ended with the source found (by itself or a peer)
+    found_by: int | None = None
+    t_found: float | None = None  # mission s (the finder's clock when a peer found it)
+    found_position: tuple | None = None
+    mission_start_ms: int | None = None  # autopilot time_boot_ms of the mission start
+    t_end: float = 0.0  # mission s when the agent stopped
+    decisions: int = 0
+    waypoints: int = 0
+    targets_sent: int = 0  # SET_POSITION_TARGET_GLOBAL_INT messages (waypoints, re-sends, climbs)
+    waypoint_resends: int = 0
+    geofence_adjusted: int = 0
+    observations_total: int = 0
+    observations_own: int = 0
+    observations_duplicate: int = 0
+    link_losses: int = 0
+    resumed: bool = False  # started from a non-empty journal
+    transitions: int = 0
+    stream_request: str = ""  # "interval" (SET_MESSAGE_INTERVAL) or "data_stream" (the fallback)
+    planning: dict = field(default_factory=dict)
+    commands: dict = field(default_factory=dict)
+    tunnel: dict = field(default_factory=dict)
+    autopilot_link: dict = field(default_factory=dict)
+    kalman: dict = field(default_factory=dict)
+    peers: dict = field(default_factory=dict)
+    journal: dict | None = None
+    errors: int = 0  # exceptions caught while carrying out actions
+    observer_errors: int = 0
+    events: list = field(default_factory=list)
+    wall_s: float = 0.0
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def one_line(self) -> str:
+        if self.error:
+            return f"agent {self.sysid}: ERROR {self.error}"
+        found = (f"found by {self.found_by} at t={self.t_found:.1f} s" if self.found and self.t_found is not None
+                 else "not found")
+        return (f"agent {self.sysid}: {self.final_phase} ({'ok' if self.success else 'FAILED'}: {self.reason}); "
+                f"{found}; {self.decisions} decisions, {self.observations_own}/{self.observations_total} observations "
+                f"(own/all); wall {self.wall_s:.1f} s")
