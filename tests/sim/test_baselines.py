@@ -97,7 +97,7 @@ def test_exhaustive_mission_finds_the_source_without_t_max(case1, case2):
 @given(st.floats(0.0, 2.4), st.floats(0.0, 2.4), st.integers(1, 6))
 def test_exhaustive_search_finds_any_source(sx, sy, n):
     from swarm_mission.config import load_config
-    from conftest import CONFIGS
+    from simhelpers import CONFIGS
 
     config = load_config(CONFIGS / "case1.toml", ["planner.variant=exhaustive", f"world.source=[{sx!r}, {sy!r}]", f"mission.robots={n}"])
     result = simulate(config)

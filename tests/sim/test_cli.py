@@ -5,7 +5,7 @@ import pytest
 from swarm_mission.config import ConfigError
 from swarm_mission.gcs.cli import main
 
-from conftest import CONFIGS
+from simhelpers import CONFIGS
 
 REQUIRED = ("found", "t_found", "tau", "mapping_rmse", "decisions", "planning_ms_median", "planning_ms_p95",
             "max_samples", "robots", "variant", "seed")

@@ -7,7 +7,7 @@ from sitl_stub.world import SignalField
 from swarm_mission.observe.base import RecordingObserver
 from swarm_mission.sim.engine import simulate
 
-from conftest import ExactModel, field_rms, random_walk, toward
+from simhelpers import ExactModel, field_rms, random_walk, toward
 
 
 def summary(result):

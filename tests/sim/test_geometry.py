@@ -5,7 +5,7 @@ import pytest
 from swarm_mission.sim.engine import simulate
 from swarm_mission.sim.geometry import detection_time, first_entry, make_leg
 
-from conftest import toward
+from simhelpers import toward
 
 
 def test_first_entry_through_the_middle():

@@ -6,7 +6,7 @@ from swarm_mission.gcs.cli import main
 from swarm_mission.sim.experiments import table1_cells, table1_markdown, table1_specs
 from swarm_mission.sim.sweep import MissionSpec, make_executor, run_sweep
 
-from conftest import CONFIGS
+from simhelpers import CONFIGS
 
 
 def small_specs():
