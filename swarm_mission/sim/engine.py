@@ -241,6 +241,9 @@ class MissionRun:
         robot.leg = make_leg(position, waypoint, t, self.speed, min_duration=self.sample_period)
         self.broadcast(robot, t, PeerPlan(robot.index, position, waypoint, t))
         self.observer.on_plan(robot.index, t, position, plan, robot.leg)
+        on_model = getattr(self.observer, "on_model", None)  # optional: observers that draw the robot's GP
+        if on_model is not None and not plan.first_decision and getattr(plan, "hyper", None) is not None:
+            on_model(robot.index, t, X, y, plan.hyper)  # after the planner's timings: drawing is not planning
         t_detect = detection_time(robot.leg, self.world.source, self.world.detection_radius)
         if t_detect is not None:
             self.push(t_detect, FOUND, robot.index)

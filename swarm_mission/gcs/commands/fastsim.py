@@ -25,7 +25,21 @@ def register(subparsers) -> None:
     parser.add_argument("--mapping", choices=("swarm", "finder", "none"), default="swarm",
                         help="whose models to score for δ at the end (default: every robot's)")
     parser.add_argument("--no-paths", action="store_true", help="leave per-robot paths out of the JSON")
-    parser.set_defaults(func=run, observer_factory=None)
+    parser.add_argument("--rrd", metavar="PATH",
+                        help="record the mission for the Rerun viewer (rerun-sdk 0.41; docs/recordings.md)")
+    parser.add_argument("--rrd-gp-every", type=int, default=1, metavar="K",
+                        help="with --rrd: log each robot's GP mean/std images every K-th replan (default 1)")
+    parser.set_defaults(func=run, observer_factory=rerun_observer)
+
+
+def rerun_observer(args, config):
+    """The --rrd observer (rerun is imported only when asked for)."""
+    if not getattr(args, "rrd", None):
+        return None
+    from swarm_mission.observe.rerun_observer import RerunObserver, new_recording_id
+
+    return RerunObserver(args.rrd, recording_id=new_recording_id(config.name), gp_every=args.rrd_gp_every,
+                         log_wall_time=False)
 
 
 def mission_overrides(args) -> list[str]:
@@ -54,4 +68,6 @@ def run(args: argparse.Namespace) -> int:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(result.to_dict(with_paths=not args.no_paths), indent=1))
         print(f"wrote {path}", file=sys.stderr)
+    if getattr(args, "rrd", None):
+        print(f"wrote {args.rrd} (open with: rerun {args.rrd})", file=sys.stderr)
     return 0

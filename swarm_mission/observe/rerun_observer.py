@@ -1,0 +1,349 @@
+"""The Rerun observer: a mission, as the simulator or an agent reports it, into one ``.rrd`` file.
+
+Each observer owns an explicit ``rr.RecordingStream`` (never the global one), so several
+observers live in one process (agents as tasks of one process) and write several files that
+share the mission's recording id; ``rrd_merge.merge_recordings`` later combines them into one
+``mission.rrd``. The entity layout and the blueprint are in ``rerun_layout`` and
+docs/recordings.md.
+
+Costs are bounded: GP images are logged only at replans, every ``gp_every``-th one, on a grid of
+at most 64 × 64, and they are computed from the hyperparameters the planner fitted (no refit),
+after the planner's timings were taken.
+
+Only ``observe/`` imports rerun; the core and the simulator see the observer protocol only.
+"""
+
+from __future__ import annotations
+
+import math
+import uuid
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+import rerun as rr
+
+from swarm_mission.planning.gp import GaussianProcess
+from swarm_mission.planning.planner import downsample
+
+from . import rerun_layout as layout
+from .base import NullObserver
+
+MAX_GP_GRID = 64
+
+
+def new_recording_id(mission_name: str = "mission") -> str:
+    """A fresh recording id for one mission: every agent of the mission logs with it."""
+    return f"{mission_name}-{uuid.uuid4().hex[:12]}"
+
+
+def open_recording(path: str | Path, recording_id: str, *, application_id: str = layout.APPLICATION_ID,
+                   log_wall_time: bool = True, send_properties: bool = True) -> rr.RecordingStream:
+    """A recording stream of its own that writes ``path`` (the footer is written on disconnect)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    stream = rr.RecordingStream(application_id, recording_id=recording_id, send_properties=send_properties)
+    stream.save(path)
+    if not log_wall_time:
+        stream.set_log_time_enabled(False)
+    return stream
+
+
+def value_colors(values, lo: float, hi: float) -> np.ndarray:
+    """Viridis colours (uint8 RGB) of ``values`` scaled into [lo, hi]: observations coloured by value."""
+    from matplotlib import colormaps
+
+    span = hi - lo if hi > lo else 1.0
+    scaled = np.clip((np.asarray(values, float) - lo) / span, 0.0, 1.0)
+    return (colormaps["viridis"](scaled)[..., :3] * 255).astype(np.uint8)
+
+
+def cell_centres(arena, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """An n × n grid of cell centres over the arena: (xs, ys, points (n*n, 2)), rows running along y."""
+    (x0, x1), (y0, y1) = arena
+    xs = x0 + (np.arange(n) + 0.5) * (x1 - x0) / n
+    ys = y0 + (np.arange(n) + 0.5) * (y1 - y0) / n
+    gx, gy = np.meshgrid(xs, ys)
+    return xs, ys, np.column_stack([gx.ravel(), gy.ravel()])
+
+
+def image_transform(arena, n: int) -> rr.Transform3D:
+    """Pixels of an n × n image over the arena into metres: pixel (i, j) covers cell (i, j)."""
+    (x0, x1), (y0, y1) = arena
+    return rr.Transform3D(translation=[x0, y0, 0.0], scale=[(x1 - x0) / n, (y1 - y0) / n, 1.0])
+
+
+def log_frames(stream: rr.RecordingStream) -> None:
+    """The static y-up flip of both roots (see rerun_layout)."""
+    for root in (layout.WORLD, layout.GP_ROOT):
+        stream.log(root, rr.Transform3D(mat3x3=layout.Y_UP), static=True)
+
+
+def log_arena(stream: rr.RecordingStream, arena) -> None:
+    (x0, x1), (y0, y1) = arena
+    stream.log(layout.ARENA, rr.Boxes2D(mins=[[x0, y0]], sizes=[[x1 - x0, y1 - y0]], colors=[(200, 200, 200)],
+                                        draw_order=layout.DRAW_ARENA), static=True)
+
+
+def log_truth(stream: rr.RecordingStream, truth: Any, *, grid: int = 100, value_range=None) -> None:
+    """Ground truth (simulation only), static: the true field as an image in metres, the source as its ε-disc.
+
+    ``truth`` is a ``sitl_stub.world.SignalField`` (anything with ``.world`` and ``.grid(n)``).
+    """
+    world = truth.world
+    _, values = truth.grid(grid)
+    image = np.asarray(values, np.float32).reshape(grid, grid)
+    lo, hi = value_range if value_range else (float(image.min()), float(image.max()))
+    stream.log(layout.TRUTH_FIELD, rr.DepthImage(image, meter=1.0, colormap="viridis", depth_range=(lo, hi),
+                                                 draw_order=layout.DRAW_FIELD),
+               image_transform(world.arena, grid), static=True)
+    sx, sy = world.source
+    stream.log(layout.TRUTH_SOURCE, rr.Points2D([[sx, sy]], radii=[world.detection_radius], colors=[(255, 40, 40)],
+                                                labels=["source"], draw_order=layout.DRAW_SOURCE), static=True)
+
+
+class RerunObserver(NullObserver):
+    """Writes one mission (or one agent's part of it) into ``path``.
+
+    ``recording_id``: the mission's id, shared by all its agents. ``vehicles``: the vehicles this
+    file records (an agent: its own id; None: all, as for the fast simulator). ``log_truth``:
+    the ground truth, when the caller passes one. ``gp_grid`` (≤ 64) and ``gp_every``: the GP
+    images' size and how often (every k-th replan of each vehicle). ``log_wall_time``: keep
+    Rerun's wall-clock ``log_time`` timeline (useful live; noise for a simulated mission).
+    """
+
+    def __init__(self, path: str | Path, *, recording_id: str, application_id: str = layout.APPLICATION_ID,
+                 vehicles: Iterable[int] | None = None, log_truth: bool = True, gp_grid: int = 48,
+                 gp_every: int = 1, truth_grid: int = 100, blueprint: bool = True, log_wall_time: bool = True):
+        if not 2 <= gp_grid <= MAX_GP_GRID:
+            raise ValueError(f"gp_grid must be in [2, {MAX_GP_GRID}], got {gp_grid}")
+        if gp_every < 1:
+            raise ValueError(f"gp_every must be >= 1, got {gp_every}")
+        self.path = Path(path)
+        self.recording_id = recording_id
+        self.vehicles = None if vehicles is None else set(int(v) for v in vehicles)
+        self.log_truth = log_truth
+        self.gp_grid = gp_grid
+        self.gp_every = gp_every
+        self.truth_grid = truth_grid
+        self.blueprint = blueprint
+        self.stream = open_recording(self.path, recording_id, application_id=application_id,
+                                     log_wall_time=log_wall_time)
+        self.closed = False
+        self.arena = None
+        self.n_max = None
+        self.value_range = (0.0, 1.0)
+        self.steps: dict[int, int] = {}  # vehicle -> index of its latest decision
+        self.decisions: dict[int, int] = {}
+        self.replans: dict[int, int] = {}
+        self.paths: dict[int, list[tuple[float, float]]] = {}
+        self.missed: dict[int, int] = {}
+        self.gp_images = 0
+        self.marker = 0.02  # marker radius (m), rescaled to the arena at mission start
+        self._named: set[str] = set()  # scalar entities whose legend is logged
+        self._image_frames: set[int] = set()  # vehicles whose GP image transforms are logged
+        self._last_t = 0.0
+
+    # --- helpers ------------------------------------------------------------------------------
+
+    def wants(self, vehicle: int | None) -> bool:
+        return vehicle is None or self.vehicles is None or int(vehicle) in self.vehicles
+
+    def at(self, t: float, vehicle: int | None = None) -> None:
+        """Set both timelines: mission time, and the vehicle's step (none for mission-level data)."""
+        self._last_t = max(self._last_t, float(t))
+        self.stream.set_time(layout.MISSION_TIME, duration=float(t))
+        if vehicle is None:
+            self.stream.disable_timeline(layout.STEP)
+        else:
+            self.stream.set_time(layout.STEP, sequence=self.steps.get(vehicle, 0))
+
+    def scalar(self, vehicle: int, name: str, value: float | None) -> None:
+        if value is None or not math.isfinite(float(value)):
+            return
+        entity = layout.scalar(vehicle, name)
+        if entity not in self._named:  # a legend name and the vehicle's colour, once
+            self._named.add(entity)
+            self.stream.log(entity, rr.SeriesLines(names=[f"v{vehicle} {name}"], colors=[layout.vehicle_color(vehicle)]),
+                            static=True)
+        self.stream.log(entity, rr.Scalars([float(value)]))
+
+    def event(self, t: float, text: str, *, vehicle: int | None = None, kind: str = "event",
+              level: str = "INFO") -> None:
+        self.at(t, vehicle)
+        extra = rr.AnyValues(kind=kind) if vehicle is None else rr.AnyValues(kind=kind, vehicle=int(vehicle))
+        self.stream.log(layout.EVENTS, rr.TextLog(text, level=level), extra)
+
+    def log_position(self, vehicle: int, point) -> None:
+        self.stream.log(layout.position(vehicle), rr.Points2D(
+            [[float(point[0]), float(point[1])]], radii=[self.marker], colors=[layout.vehicle_color(vehicle)],
+            labels=[f"v{vehicle}"], draw_order=layout.DRAW_POSITION))
+
+    def log_path(self, vehicle: int, points) -> None:
+        self.stream.log(layout.path(vehicle), rr.LineStrips2D(
+            [np.asarray(points, float).reshape(-1, 2)], colors=[layout.vehicle_color(vehicle)],
+            radii=[self.marker / 4], draw_order=layout.DRAW_PATH))
+
+    # --- the observer protocol ----------------------------------------------------------------
+
+    def on_mission_start(self, config: Any, n_robots: int, truth: Any) -> None:
+        world = config.world
+        self.arena = world.arena
+        self.n_max = int(config.planner.n_max)
+        self.value_range = (0.0, float(config.planner.max_signal))
+        (x0, x1), (y0, y1) = self.arena
+        self.marker = 0.012 * max(x1 - x0, y1 - y0)  # marker radius in metres: visible in any arena size
+        ids = sorted(self.vehicles) if self.vehicles is not None else list(range(1, n_robots + 1))
+        self.stream.send_recording_name(f"{config.name} seed {config.mission.seed}")
+        self.stream.send_property(layout.MISSION_PROPERTY, rr.AnyValues(
+            config=config.name, robots=int(n_robots), variant=config.planner.variant,
+            seed=int(config.mission.seed), t_max=float(config.mission.t_max), recording_id=self.recording_id))
+        log_frames(self.stream)
+        log_arena(self.stream, self.arena)
+        if truth is not None and self.log_truth:
+            log_truth(self.stream, truth, grid=self.truth_grid, value_range=self.value_range)
+        if self.blueprint:
+            self.stream.send_blueprint(layout.mission_blueprint(ids, arena=self.arena))
+        for v in ids:
+            self.steps[v], self.decisions[v], self.replans[v], self.paths[v], self.missed[v] = 0, 0, 0, [], 0
+        self.event(0.0, f"mission start: {config.name}, {n_robots} vehicles, variant {config.planner.variant}, "
+                        f"seed {config.mission.seed}", kind="start")
+
+    def on_observation(self, robot: int, obs: Any) -> None:
+        if not self.wants(robot):
+            return
+        self.at(obs.t, robot)
+        self.stream.log(layout.observations(robot), rr.Points2D(
+            [[obs.x, obs.y]], radii=[self.marker / 2],
+            colors=value_colors([obs.value], *self.value_range), draw_order=layout.DRAW_OBSERVATIONS),
+            rr.AnyValues(value=float(obs.value)))
+        self.scalar(robot, "signal", obs.value)
+        if getattr(obs, "vehicle", robot) == robot:  # its own sample: where it was at obs.t
+            self.log_position(robot, (obs.x, obs.y))
+
+    def on_plan(self, robot: int, t: float, position: Any, plan: Any, leg: Any) -> None:
+        if not self.wants(robot):
+            return
+        self.steps[robot] = self.decisions.get(robot, 0)
+        self.decisions[robot] = self.steps[robot] + 1
+        self.at(t, robot)
+        self.paths.setdefault(robot, []).append((float(position[0]), float(position[1])))
+        self.log_path(robot, self.paths[robot])
+        self.log_position(robot, position)
+        start, end = np.asarray(leg.start, float), np.asarray(leg.end, float)
+        self.stream.log(layout.plan(robot), rr.Arrows2D(
+            origins=[start], vectors=[end - start], colors=[layout.vehicle_color(robot)],
+            radii=[self.marker / 3], draw_order=layout.DRAW_PLAN))
+        if plan.x_star is not None:
+            self.stream.log(layout.x_star(robot), rr.Points2D(
+                [plan.x_star], radii=[self.marker * 0.8], colors=[layout.vehicle_color(robot)], labels=[f"x* v{robot}"],
+                draw_order=layout.DRAW_PLAN))
+        if plan.first_decision:
+            return
+        for name, value in (("alpha", plan.alpha), ("omega", plan.omega), ("sigma", plan.sigma),
+                            ("gamma", plan.gamma), ("acquisition", plan.acquisition),
+                            ("samples", plan.samples_seen), ("samples_used", plan.samples_used),
+                            ("pending_used", plan.pending_used),
+                            ("planning_ms", (plan.timings_ms or {}).get("total")),
+                            ("length_scale", plan.hyper.length_scale if plan.hyper is not None else None)):
+            self.scalar(robot, name, value)
+
+    def on_model(self, robot: int, t: float, X: Any, y: Any, hyper: Any) -> None:
+        """The robot's GP at a replan, from the data and hyperparameters it planned with."""
+        if not self.wants(robot) or hyper is None or self.arena is None:
+            return
+        replan = self.replans.get(robot, 0)
+        self.replans[robot] = replan + 1
+        if replan % self.gp_every:
+            return
+        X = np.asarray(X, float).reshape(-1, 2)
+        y = np.asarray(y, float).ravel()
+        finite = np.all(np.isfinite(X), axis=1) & np.isfinite(y)
+        X, y = downsample(X[finite], y[finite], self.n_max or len(y))
+        if len(y) < 2:
+            return
+        try:
+            gp = GaussianProcess(optimize=False, hyper=hyper).fit(X, y)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            self.event(t, f"v{robot}: GP image skipped ({exc})", vehicle=robot, kind="observer", level="WARN")
+            return
+        n = self.gp_grid
+        _, _, points = cell_centres(self.arena, n)
+        mean, std = gp.predict(points, return_std=True)
+        mean = mean.astype(np.float32).reshape(n, n)
+        std = std.astype(np.float32).reshape(n, n)
+        self.at(t, robot)
+        if robot not in self._image_frames:
+            self._image_frames.add(robot)
+            for entity in (layout.gp_mean(robot), layout.gp_std(robot)):
+                self.stream.log(entity, image_transform(self.arena, n), static=True)
+        self.stream.log(layout.gp_mean(robot), rr.DepthImage(mean, meter=1.0, colormap="viridis",
+                                                             depth_range=self.value_range, draw_order=layout.DRAW_GP))
+        self.stream.log(layout.gp_std(robot), rr.DepthImage(std, meter=1.0, colormap="magma",
+                                                            depth_range=(0.0, max(float(std.max()), 1e-9)),
+                                                            draw_order=layout.DRAW_GP))
+        self.gp_images += 1
+
+    def on_message(self, message: Any, receiver: int, t: float, outcome: str) -> None:
+        # Per-message events would flood the log (n² per round); a running count per receiver does not.
+        if outcome == "delivered" or not self.wants(receiver):
+            return
+        self.missed[receiver] = self.missed.get(receiver, 0) + 1
+        self.at(t, receiver)
+        self.scalar(receiver, "messages_missed", self.missed[receiver])
+
+    def on_found(self, robot: int, t: float, position: Any) -> None:
+        if not self.wants(robot):
+            return
+        self.at(t, robot)
+        self.log_position(robot, position)
+        self.event(t, f"FOUND: v{robot} within ε of the source at t={t:.2f} s, at "
+                      f"({float(position[0]):.3f}, {float(position[1]):.3f})", vehicle=robot, kind="found")
+
+    def on_state(self, robot: int, t: float, phase: Any, reason: str = "") -> None:
+        if self.wants(robot):
+            why = f" ({reason})" if reason else ""
+            self.event(t, f"v{robot} → {getattr(phase, 'name', phase)}{why}", vehicle=robot, kind="state")
+
+    def on_event(self, robot: int | None, t: float, text: str, *, level: str | None = None,
+                 kind: str | None = None) -> None:
+        """A free-form event (failsafe, command rejection, ...): the level follows from its first word."""
+        if not self.wants(robot):
+            return
+        word = text.split(maxsplit=1)[0].strip(":").lower() if text.strip() else "event"
+        if level is None:
+            level = "WARN" if word.startswith(("failsafe", "reject", "warn", "link")) else (
+                "ERROR" if word.startswith("error") else "INFO")
+        self.event(t, text, vehicle=robot, kind=kind or word, level=level)
+
+    def on_mission_end(self, result: Any) -> None:
+        t_end = float(getattr(result, "t_end", self._last_t))
+        for summary in getattr(result, "per_robot", None) or []:
+            vehicle = summary.robot
+            if not self.wants(vehicle) or not summary.path:
+                continue
+            points = [(p[1], p[2]) for p in summary.path]  # (t, x, y): every waypoint, then the end
+            self.steps[vehicle] = max(self.decisions.get(vehicle, 1) - 1, 0)
+            self.at(t_end, vehicle)
+            self.log_path(vehicle, points)
+            self.log_position(vehicle, points[-1])
+        flat = result.summary() if hasattr(result, "summary") else (result if isinstance(result, dict) else {})
+        values = {k: v for k, v in flat.items() if isinstance(v, (bool, int, float, str))}
+        if values:
+            self.stream.send_property(layout.RESULT_PROPERTY, rr.AnyValues(**values))
+        if getattr(result, "found", False):
+            text = f"mission end: found by v{result.finder} at t={result.t_found:.2f} s"
+            if getattr(result, "tau", None) is not None:
+                text += f" (τ={result.tau:.3f})"
+        else:
+            text = f"mission end: source not found by t={t_end:.2f} s"
+        self.event(t_end, text, kind="end")
+        self.close()
+
+    def close(self) -> None:
+        """Flush and write the file's footer; further events are ignored by Rerun."""
+        if not self.closed:
+            self.closed = True
+            self.stream.flush()
+            self.stream.disconnect()
+

@@ -1,0 +1,293 @@
+"""Read a mission recording back with the Rerun SDK (``rerun.chunk.RrdReader``) and say what happened.
+
+``Recording`` loads the chunks of one or several ``.rrd`` files of one recording id, grouped by
+entity, and converts a component column to Python values only when asked for.
+``mission_report`` turns it into a ``MissionReport``: vehicles, duration, whether and by whom
+the source was found, samples and decisions per vehicle, the event log.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+import pyarrow as pa
+from rerun.chunk import RrdReader
+
+from . import rerun_layout as layout
+
+_NS = 1e-9
+
+
+def _entity(path: str) -> str:
+    return "/" + path.strip("/")
+
+
+@dataclass
+class Column:
+    """One component of one entity over time, sorted by mission time: ``values[i]`` is the row's
+    batch of instances (a list), logged at ``times[i]`` s (NaN: no mission time) and ``steps[i]``
+    (-1: no step)."""
+
+    times: np.ndarray
+    steps: np.ndarray
+    values: list
+
+    def __len__(self) -> int:
+        return len(self.values)
+
+
+class Recording:
+    """The chunks of ``paths`` (one path or several files of the same recording id)."""
+
+    def __init__(self, paths: str | Path | Iterable[str | Path]):
+        if isinstance(paths, (str, Path)):
+            paths = [paths]
+        self.paths = [Path(p) for p in paths]
+        if not self.paths:
+            raise ValueError("no recording files given")
+        self.application_id = self.recording_id = None
+        self.blueprints = 0
+        self._batches: dict[str, list[pa.RecordBatch]] = {}
+        for path in self.paths:
+            reader = RrdReader(path)
+            stores = reader.recordings()
+            if not stores:
+                raise ValueError(f"{path}: no recording in this file")
+            store = stores[0]
+            if self.recording_id is None:
+                self.application_id, self.recording_id = store.application_id, store.recording_id
+            elif store.recording_id != self.recording_id:
+                raise ValueError(f"{path}: recording id {store.recording_id!r} is not {self.recording_id!r}")
+            self.blueprints += len(reader.blueprints())
+            for chunk in reader.stream(store=store):
+                self._batches.setdefault(chunk.entity_path, []).append(chunk.to_record_batch())
+
+    # --- structure ----------------------------------------------------------------------------
+
+    def entities(self) -> list[str]:
+        return sorted(self._batches)
+
+    def batches(self, entity: str) -> list[pa.RecordBatch]:
+        return self._batches.get(_entity(entity), [])
+
+    def has(self, entity: str) -> bool:
+        return _entity(entity) in self._batches
+
+    def components(self, entity: str) -> set[str]:
+        names = set()
+        for batch in self.batches(entity):
+            names.update(f.name for f in batch.schema if (f.metadata or {}).get(b"rerun:kind") == b"data")
+        return names
+
+    def vehicles(self) -> list[int]:
+        return layout.vehicles_in(self._batches)
+
+    # --- values -------------------------------------------------------------------------------
+
+    def column(self, entity: str, component: str) -> Column:
+        """The temporal rows of ``component`` on ``entity`` (rows where it is null are left out)."""
+        rows = []
+        for batch in self.batches(entity):
+            names = batch.schema.names
+            if component not in names or layout.MISSION_TIME not in names and layout.STEP not in names:
+                continue
+            data = batch.column(component).to_pylist()
+            n = len(data)
+            t = (batch.column(layout.MISSION_TIME).cast(pa.int64()).to_numpy(zero_copy_only=False) * _NS
+                 if layout.MISSION_TIME in names else np.full(n, np.nan))
+            s = batch.column(layout.STEP).to_pylist() if layout.STEP in names else [None] * n
+            ids = _row_ids(batch)
+            for i, value in enumerate(data):
+                if value is not None:
+                    rows.append((t[i], ids[i], -1 if s[i] is None else s[i], value))
+        rows.sort(key=lambda r: (r[0], r[1]))  # mission time, then logging order (row ids are time-ordered)
+        return Column(np.array([r[0] for r in rows], float), np.array([r[2] for r in rows], int),
+                      [r[3] for r in rows])
+
+    def static(self, entity: str, component: str) -> Any:
+        """The static value (a batch of instances) of ``component`` on ``entity``, or None."""
+        value = None
+        for batch in self.batches(entity):
+            names = batch.schema.names
+            if component in names and layout.MISSION_TIME not in names and layout.STEP not in names:
+                rows = [v for v in batch.column(component).to_pylist() if v is not None]
+                if rows:
+                    value = rows[-1]  # the latest static write wins, as in the viewer
+        return value
+
+    def property(self, name: str) -> dict:
+        """A recording property (``send_property``) as a plain dict of its single values."""
+        entity = f"/__properties/{name}"
+        return {c: _single(self.static(entity, c)) for c in sorted(self.components(entity))}
+
+    def time_range(self) -> tuple[float, float] | None:
+        """First and last mission time of any temporal row."""
+        lo, hi = np.inf, -np.inf
+        for batches in self._batches.values():
+            for batch in batches:
+                if layout.MISSION_TIME in batch.schema.names and batch.num_rows:
+                    t = batch.column(layout.MISSION_TIME).cast(pa.int64()).to_numpy(zero_copy_only=False) * _NS
+                    lo, hi = min(lo, float(t.min())), max(hi, float(t.max()))
+        return (lo, hi) if np.isfinite(lo) else None
+
+
+def _row_ids(batch: pa.RecordBatch) -> list[bytes]:
+    """Rerun's row ids (TUIDs: increasing in logging order within a process), for ordering ties."""
+    for f in batch.schema:
+        if (f.metadata or {}).get(b"rerun:kind") == b"control":
+            return batch.column(f.name).to_pylist()
+    return [b""] * batch.num_rows
+
+
+def _single(value):
+    return value[0] if isinstance(value, list) and len(value) == 1 else value
+
+
+def depth_image(row) -> np.ndarray:
+    """Decode one row of a ``DepthImage:buffer`` column (float32 images only, as the observer writes)."""
+    if not row:
+        raise ValueError("empty image row")
+    return np.frombuffer(bytes(row[0]), dtype=np.float32)
+
+
+def image_shapes(recording: Recording, entity: str) -> list[tuple[int, int]]:
+    """(height, width) of every image logged on ``entity``, in time order."""
+    formats = recording.column(entity, "DepthImage:format")
+    return [(int(f[0]["height"]), int(f[0]["width"])) for f in formats.values]
+
+
+def images(recording: Recording, entity: str) -> tuple[np.ndarray, list[np.ndarray]]:
+    """(times, images) of a float32 DepthImage entity, each image shaped (height, width)."""
+    buffers = recording.column(entity, "DepthImage:buffer")
+    shapes = image_shapes(recording, entity)
+    return buffers.times, [depth_image(b).reshape(shape) for b, shape in zip(buffers.values, shapes)]
+
+
+@dataclass
+class Event:
+    t: float
+    level: str
+    text: str
+    kind: str | None = None
+    vehicle: int | None = None
+
+
+@dataclass
+class VehicleReport:
+    vehicle: int
+    samples: int  # own sensor samples logged
+    decisions: int  # planning instances (plans logged)
+    gp_images: int  # GP mean images logged
+    path_points: int  # points of its last logged path (waypoints, then the end)
+    final_position: tuple[float, float] | None
+
+
+@dataclass
+class MissionReport:
+    recording_id: str | None
+    application_id: str | None
+    files: list[str]
+    vehicles: list[int]
+    t_start: float | None
+    t_end: float | None
+    duration_s: float | None
+    found: bool
+    finder: int | None
+    t_found: float | None
+    found_position: tuple[float, float] | None
+    has_truth: bool
+    blueprints: int
+    mission: dict = field(default_factory=dict)  # the mission property (config, robots, variant, seed)
+    result: dict = field(default_factory=dict)  # the fast simulator's result summary, if recorded
+    per_vehicle: list[VehicleReport] = field(default_factory=list)
+    events: list[Event] = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        return json.loads(json.dumps(asdict(self), default=_jsonable))
+
+
+def _jsonable(value):
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (np.floating,)):
+        return float(value)
+    return str(value)
+
+
+def read_events(recording: Recording) -> list[Event]:
+    """The event log in time order: text and level (TextLog), kind and vehicle (the observer's AnyValues)."""
+    rows = []
+    for batch in recording.batches(layout.EVENTS):
+        names = batch.schema.names
+        if "TextLog:text" not in names or layout.MISSION_TIME not in names:
+            continue
+        n = batch.num_rows
+        t = batch.column(layout.MISSION_TIME).cast(pa.int64()).to_numpy(zero_copy_only=False) * _NS
+
+        def col(name):
+            return batch.column(name).to_pylist() if name in names else [None] * n
+
+        texts, levels, kinds, vehicles = col("TextLog:text"), col("TextLog:level"), col("kind"), col("vehicle")
+        ids = _row_ids(batch)
+        for i in range(n):
+            if texts[i] is not None:
+                vehicle = _single(vehicles[i])
+                rows.append(((float(t[i]), ids[i]),
+                             Event(float(t[i]), _single(levels[i]) or "INFO", _single(texts[i]), _single(kinds[i]),
+                                   None if vehicle is None else int(vehicle))))
+    rows.sort(key=lambda r: r[0])
+    return [event for _, event in rows]
+
+
+def mission_report(recording: Recording) -> MissionReport:
+    events = read_events(recording)
+    found_events = [e for e in events if e.kind == "found"]
+    span = recording.time_range()
+    per_vehicle = []
+    for v in recording.vehicles():
+        samples = len(recording.column(layout.observations(v), "Points2D:positions"))
+        decisions = len(recording.column(layout.plan(v), "Arrows2D:vectors"))
+        gp = len(recording.column(layout.gp_mean(v), "DepthImage:buffer"))
+        paths = recording.column(layout.path(v), "LineStrips2D:strips")
+        path_points = len(paths.values[-1][0]) if paths.values else 0
+        positions = recording.column(layout.position(v), "Points2D:positions")
+        final = tuple(float(c) for c in positions.values[-1][0]) if positions.values else None
+        per_vehicle.append(VehicleReport(v, samples, decisions, gp, path_points, final))
+    mission = recording.property(layout.MISSION_PROPERTY) if recording.has(f"__properties/{layout.MISSION_PROPERTY}") else {}
+    result = recording.property(layout.RESULT_PROPERTY) if recording.has(f"__properties/{layout.RESULT_PROPERTY}") else {}
+    first = found_events[0] if found_events else None
+    found_position = None
+    if first is not None and first.vehicle is not None:
+        positions = recording.column(layout.position(first.vehicle), "Points2D:positions")
+        at = [p for t, p in zip(positions.times, positions.values) if t <= first.t + 1e-9]
+        if at:
+            found_position = tuple(float(c) for c in at[-1][0])
+    return MissionReport(
+        recording_id=recording.recording_id, application_id=recording.application_id,
+        files=[str(p) for p in recording.paths], vehicles=recording.vehicles(),
+        t_start=span[0] if span else None, t_end=span[1] if span else None,
+        duration_s=(span[1] - span[0]) if span else None,
+        found=first is not None, finder=first.vehicle if first else None, t_found=first.t if first else None,
+        found_position=found_position, has_truth=recording.has(layout.TRUTH_SOURCE),
+        blueprints=recording.blueprints, mission=mission, result=result, per_vehicle=per_vehicle, events=events)
+
+
+def recording_files(path: str | Path) -> list[Path]:
+    """The recording files of ``path``: an ``.rrd`` file, or a run folder's ``mission.rrd``
+    (else every ``*.rrd`` in it: per-agent files of one mission, read together)."""
+    path = Path(path)
+    if path.is_dir():
+        merged = path / "mission.rrd"
+        if merged.is_file():
+            return [merged]
+        files = sorted(path.glob("*.rrd"))
+        if not files:
+            raise FileNotFoundError(f"{path}: no mission.rrd or *.rrd in this folder")
+        return files
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such file or folder")
+    return [path]
