@@ -1,0 +1,129 @@
+"""``swarm-mission sim``: a full-stack mission — sitl_stub vehicles + radio, N agents, the ground watching."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from swarm_mission.gcs.orchestrator import DEFAULT_CONFIG
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "sim", help="full-stack simulated mission (sitl_stub + agents over MAVLink/UDP)",
+        description="Start sitl_stub vehicles and radio, one mission agent per vehicle, watch the mission "
+                    "from the ground link with a live table, stop everything at the end (also on Ctrl-C "
+                    "or a crash) and write OUT/summary.json (the fast simulator's fields plus per-vehicle "
+                    "agent reports) and OUT/mission.rrd when the agents recorded. With no arguments: "
+                    "Case 1, 5 vehicles, into ./runs/<timestamp>/.")
+    parser.add_argument("config", nargs="?", default=str(DEFAULT_CONFIG),
+                        help=f"mission TOML (default {DEFAULT_CONFIG.relative_to(DEFAULT_CONFIG.parents[1])})")
+    parser.add_argument("--vehicles", "-n", type=int, help="swarm size (default sitl.vehicles, else mission.robots)")
+    parser.add_argument("--speedup", type=float, help="sim time per wall second (default sitl.speedup)")
+    parser.add_argument("--out", metavar="DIR", help="run folder (default ./runs/<timestamp>)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a config key for the stub and every agent (repeatable)")
+    parser.add_argument("--in-process", action="store_true",
+                        help="run the agents as tasks of one process (big swarms) instead of one process each")
+    parser.add_argument("--base-port", type=int,
+                        help="the stub's first port (default sitl.base_port; a free range is chosen if busy)")
+    parser.add_argument("--ground", metavar="HOST:PORT",
+                        help="where the stub also sends ground traffic, e.g. a QGC (default sitl.ground_url; '' none)")
+    parser.add_argument("--timeout", type=float, metavar="S", help="wall-clock limit (default from T_max and speedup)")
+    parser.add_argument("--no-display", action="store_true", help="no live table, a line per event instead")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from swarm_mission.gcs.cli import UserError
+    from swarm_mission.gcs.orchestrator import Mission, MissionError, SimRequest
+
+    if args.vehicles is not None and not 1 <= args.vehicles <= 250:
+        raise UserError("--vehicles must be in 1..250")
+    if args.speedup is not None and args.speedup <= 0:
+        raise UserError("--speedup must be > 0")
+    request = SimRequest(config_path=Path(args.config), overrides=list(args.overrides), vehicles=args.vehicles,
+                         speedup=args.speedup, out_dir=Path(args.out) if args.out else None,
+                         in_process=args.in_process, base_port=args.base_port, ground_url=args.ground,
+                         wall_timeout_s=args.timeout)
+    mission = Mission(request)
+    live = not args.no_display and sys.stdout.isatty()
+    print(f"sim: {mission.config.name}, {mission.vehicles} vehicles, speedup {mission.speedup:g}, "
+          f"{'agents in one process' if args.in_process else 'one process per agent'} -> {mission.run_dir}",
+          flush=True)
+    try:
+        summary = _run_live(mission) if live else mission.run(on_tick=_EventLines())
+    except MissionError as exc:
+        raise UserError(str(exc)) from None
+    _report(summary, mission)
+    if summary["interrupted"]:
+        return 130
+    return 1 if summary["crashed_agents"] or summary["ended_by"] == "the stub exited" else 0
+
+
+def _run_live(mission) -> dict:
+    from rich.console import Group
+    from rich.live import Live
+    from rich.text import Text
+
+    from swarm_mission.gcs.display import mission_table
+
+    def render():
+        t = mission.mission_time()
+        rows = mission.vehicle_rows()
+        shared = sum(r["samples_peer"] for r in rows)
+        own = sum(r["samples_own"] for r in rows)
+        found = mission.fleet.first_detection
+        head = (f"mission time {'-' if t is None else f'{t:.1f}'} s (T_max {mission.config.mission.t_max:g} s)   "
+                f"sim {mission.sim_time:.1f} s at {mission.speedup:g}x   samples taken {own}, shared {shared}   "
+                + (f"source found by vehicle {found[0]}" if found else "searching"))
+        notes = "\n".join(mission.notes[-3:])
+        return Group(Text(head), mission_table(rows, f"{mission.config.name}: {mission.vehicles} vehicles"),
+                     Text(notes, style="red"))
+
+    with Live(render(), refresh_per_second=4, transient=False) as live:
+        return mission.run(on_tick=lambda m: live.update(render()))
+
+
+class _EventLines:
+    """Without a terminal: one line when a vehicle's state changes, a crash, the first detection."""
+
+    def __init__(self):
+        self.seen: dict[int, str] = {}
+        self.notes = 0
+        self.found = False
+
+    def __call__(self, mission) -> None:
+        t = mission.mission_time()
+        stamp = f"[{'-' if t is None else f'{t:7.1f}'} s]"
+        for r in mission.vehicle_rows():
+            state = f"{r['state']} / {r['mode']}{' armed' if r['armed'] else ''}"
+            if self.seen.get(r["sysid"]) != state:
+                self.seen[r["sysid"]] = state
+                print(f"{stamp} vehicle {r['sysid']}: {state}", flush=True)
+        if mission.fleet.first_detection and not self.found:
+            self.found = True
+            print(f"{stamp} vehicle {mission.fleet.first_detection[0]}'s detector sees the source", flush=True)
+        for note in mission.notes[self.notes:]:
+            print(f"{stamp} {note}", flush=True)
+        self.notes = len(mission.notes)
+
+
+def _report(s: dict, mission) -> None:
+    found = (f"found by vehicle {s['finder']} at t={s['t_found']:.1f} s (tau={s['tau']:.3f})"
+             if s["found"] and s["t_found"] is not None else ("found" if s["found"] else "NOT found"))
+    rmse = f"{s['mapping_rmse']:.4f}" if s["mapping_rmse"] is not None else "-"
+    rtf = f"{s['real_time_factor']:.1f}x" if s["real_time_factor"] else "-"
+    print(f"sim: {found}; delta={rmse}; decisions={s['decisions']}; wall {s['wall_s']:.1f} s, "
+          f"real-time factor {rtf}; ended: {s['ended_by']}")
+    for v in s["per_vehicle"]:
+        crash = " CRASHED" if v["crashed"] else ""
+        print(f"  vehicle {v['sysid']}: {v['final_state']}{crash} (exit {v['exit_code']}); "
+              f"{v['decisions']} decisions, {v['observations']} observations, "
+              f"tunnel {v['tunnel_frames_sent']}/{v['tunnel_frames_received']}/{v['tunnel_frames_dropped']} "
+              f"sent/received/dropped, {v['commands_rejected']} commands rejected")
+    for note in s["notes"]:
+        print(f"  note: {note}")
+    print(f"  rrd: {s['rrd'] or 'none'} ({s['rrd_note']})")
+    print(f"sim: wrote {mission.run_dir / 'summary.json'}")

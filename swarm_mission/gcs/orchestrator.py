@@ -1,0 +1,358 @@
+"""Full-stack simulation: sitl_stub vehicles and radio, N mission agents, the ground watching.
+
+``Mission(request).run()`` does, in order:
+
+1. loads the config (``--set`` overrides, ``mission.robots`` = vehicles, ``sitl.speedup``) and
+   picks the stub's port range (its default, or a free one if that is busy);
+2. starts ``sitl-stub`` as a child process and waits until its control interface answers;
+3. starts the agents — one ``swarm-mission agent`` process per vehicle, or one
+   ``agent_host`` process running them all as asyncio tasks (``in_process``);
+4. watches from the stub's ground socket (as a ground peer, so a QGC on 14550 still sees the
+   vehicles) and the agents' journals, with a live table, until every agent has exited, or a
+   deadline passes (then the agents are told to stop: SIGTERM, i.e. RTL);
+5. stops everything — also on Ctrl-C, SIGTERM or a crash — agents first, then the autopilots,
+   SIGTERM then SIGKILL per process group (``processes.ProcessSet``);
+6. writes ``summary.json`` (``run_summary``) and, when the agents left recordings, ``mission.rrd``.
+
+Every child runs in its own session and is recorded in ``pids.json``; on Linux each also gets
+SIGTERM should the orchestrator die without cleaning up (PR_SET_PDEATHSIG).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+
+from swarm_mission.config import load_config
+from swarm_mission.geo import arena_frame
+
+from .groundlink import Fleet, FleetWatcher, GroundLink
+from .journal_tail import JournalTail
+from .ports import choose_base_port
+from .processes import ProcessSet
+from .run_summary import agent_dir, build_summary
+
+ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_CONFIG = ROOT / "configs" / "case1.toml"
+STUB = "stub"
+HOST = "agents"  # the one child of --in-process
+
+
+class MissionError(Exception):
+    """The mission could not run (the stub did not come up); one line for the user."""
+
+
+@dataclass
+class SimRequest:
+    config_path: Path = DEFAULT_CONFIG
+    overrides: list = field(default_factory=list)
+    vehicles: int | None = None
+    speedup: float | None = None
+    out_dir: Path | None = None  # None: ./runs/<timestamp>
+    in_process: bool = False
+    base_port: int | None = None  # None: sitl.base_port, or a free range if that is busy
+    ground_url: str | None = None  # None: sitl.ground_url (QGC's 14550); "" sends nowhere
+    display: bool | None = None  # None: a live table when stdout is a terminal
+    wall_timeout_s: float | None = None  # None: from T_max and the speedup
+    end_grace_sim_s: float = 400.0  # after T_max: RTL and landing time before the agents are told to stop
+    stop_grace_s: float = 10.0  # SIGTERM -> SIGKILL, wall s
+
+
+def default_run_dir() -> Path:
+    return Path("runs") / datetime.now().strftime("%Y%m%d-%H%M%S")
+
+
+try:
+    _LIBC = ctypes.CDLL(None, use_errno=True)  # loaded here: the child between fork and exec only calls it
+except OSError:  # pragma: no cover - not Linux/glibc
+    _LIBC = None
+PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:  # pragma: no cover - runs in the child between fork and exec
+    if _LIBC is not None and sys.platform.startswith("linux"):
+        _LIBC.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM))
+
+
+class Mission:
+    def __init__(self, request: SimRequest, console=None):
+        self.req = request
+        self.console = console
+        path = Path(request.config_path)
+        overrides = list(request.overrides)
+        base = load_config(path, overrides)
+        self.vehicles = int(request.vehicles or base.sitl.vehicles or base.mission.robots)
+        self.speedup = float(request.speedup if request.speedup is not None else base.sitl.speedup)
+        # every process reads the same mission: the agents need the swarm size (first-decision fan)
+        self.overrides = overrides + [f"mission.robots={self.vehicles}", f"sitl.speedup={self.speedup}"]
+        self.config = load_config(path, self.overrides)
+        self.config_path = path
+        self.run_dir = Path(request.out_dir) if request.out_dir else default_run_dir()
+        self.sysids = list(range(1, self.vehicles + 1))
+        self.procs = ProcessSet(self.run_dir / "logs", self.run_dir / "pids.json")
+        geo = self.config.geo
+        self.fleet = Fleet(arena_frame(geo.origin_lat, geo.origin_lon, geo.origin_alt),
+                           signal_name=self.config.sitl.signal_name, detector_name=self.config.sitl.detector_name)
+        self.tails = {s: JournalTail(self._journal_path(s), s) for s in self.sysids}
+        self.exit_codes: dict[int, int | None] = {}
+        self.crashed: dict[int, bool] = {}
+        self.notes: list[str] = []  # what happened, for the report and summary.json
+        self.radio: dict = {}
+        self.sim_time = 0.0
+        self.ended_by = ""
+        self.base_port = None
+        self.stub_name = STUB
+        from .recording import new_recording_id
+
+        self.recording_id = new_recording_id(self.config.name or "mission")
+        self._reported: set[str] = set()
+
+    # ------------------------------------------------------------------ setup
+    def _journal_path(self, sysid: int) -> Path:
+        from swarm_mission.agent.journal import journal_path
+
+        return journal_path(agent_dir(self.run_dir, sysid), sysid)
+
+    def _env(self) -> dict:
+        env = dict(os.environ)
+        env.setdefault("OPENBLAS_NUM_THREADS", "1")
+        env.setdefault("OMP_NUM_THREADS", "1")
+        env["PYTHONUNBUFFERED"] = "1"
+        env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + [p for p in [env.get("PYTHONPATH")] if p])
+        return env
+
+    def _spawn(self, name: str, argv: list[str]):
+        return self.procs.start(name, argv, env=self._env(), preexec=_die_with_parent)
+
+    def start_stub(self) -> None:
+        sitl = self.config.sitl
+        ground = sitl.ground_url if self.req.ground_url is None else self.req.ground_url
+        last = ""
+        for attempt in range(3):  # a port taken between our check and the stub's bind: another range
+            preferred = self.req.base_port or sitl.base_port
+            self.base_port = choose_base_port(preferred, sitl.port_step, self.vehicles)
+            name = STUB if attempt == 0 else f"{STUB}-{attempt}"
+            argv = [sys.executable, "-m", "sitl_stub.cli", "--config", str(self.config_path),
+                    "--vehicles", str(self.vehicles), "--speedup", str(self.speedup),
+                    "--base-port", str(self.base_port), "--ground", ground]
+            for o in self.overrides:
+                argv += ["--set", o]
+            child = self._spawn(name, argv)
+            if self._wait_stub_ready(child):
+                self.stub_name = name
+                return
+            last = child.tail()
+            self.procs.stop([name], 2.0)
+        raise MissionError(f"sitl-stub did not start: {last or 'no output'}")
+
+    def _wait_stub_ready(self, child, timeout_s: float = 15.0) -> bool:
+        from sitl_stub.control import request
+
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if child.returncode() is not None:
+                return False
+            try:
+                if request(self.base_port - 1, {"op": "ping"}, timeout=0.3).get("ok"):
+                    return True
+            except (OSError, ValueError):
+                time.sleep(0.1)
+        return False
+
+    def start_agents(self) -> None:
+        step = self.config.sitl.port_step
+        sets = [a for o in self.overrides for a in ("--set", o)]
+        if self.req.in_process:
+            argv = [sys.executable, "-m", "swarm_mission.gcs.agent_host", "--config", str(self.config_path),
+                    "--base-port", str(self.base_port), "--run-dir", str(self.run_dir),
+                    "--sysids", ",".join(map(str, self.sysids)), "--recording-id", self.recording_id, *sets]
+            self._spawn(HOST, argv)
+            return
+        from .recording import agent_command_options, agent_rrd
+
+        record = {"--rrd", "--recording-id"} <= agent_command_options()
+        for s in self.sysids:
+            port = self.base_port + step * (s - 1)
+            directory = agent_dir(self.run_dir, s)
+            argv = [sys.executable, "-m", "swarm_mission.gcs.cli", "agent", "--config", str(self.config_path),
+                    "--sysid", str(s), "--autopilot", f"udpout:127.0.0.1:{port}",
+                    "--swarm", f"udpout:127.0.0.1:{port + 1}", "--journal", str(directory),
+                    "--summary", str(directory / "summary.json"), *sets]
+            if record:
+                argv += ["--rrd", str(agent_rrd(self.run_dir, s)), "--recording-id", self.recording_id]
+            self._spawn(f"agent-{s}", argv)
+
+    def agent_names(self) -> list[str]:
+        return [HOST] if self.req.in_process else [f"agent-{s}" for s in self.sysids]
+
+    # ------------------------------------------------------------------ watching
+    def watch(self, on_tick=None) -> None:
+        from sitl_stub.control import request
+
+        link = GroundLink(f"udpout:127.0.0.1:{self.base_port - 2}")  # a ground peer of the stub
+        watcher = FleetWatcher(link, self.fleet, rate_hz=1.0)
+        t_max = self.config.mission.t_max
+        wall_limit = self.req.wall_timeout_s or ((t_max + self.req.end_grace_sim_s + 120.0) / self.speedup + 60.0)
+        wall_deadline = time.monotonic() + wall_limit
+        next_stats = 0.0
+        try:
+            while True:
+                watcher.run_for(0.2)
+                now = time.monotonic()
+                if now >= next_stats:
+                    next_stats = now + 0.5
+                    try:
+                        stats = request(self.base_port - 1, {"op": "stats"}, timeout=0.5)
+                        self.sim_time, self.radio = stats.get("sim_time", self.sim_time), stats.get("radio", {})
+                    except (OSError, ValueError):
+                        pass
+                for tail in self.tails.values():
+                    tail.poll()
+                self._check_agents()
+                if on_tick is not None:
+                    on_tick(self)
+                if self.procs.children[self.stub_name].returncode() is not None:
+                    self.ended_by = "the stub exited"
+                    self.notes.append(f"sitl-stub exited early: {self.procs.children[self.stub_name].tail()}")
+                    return
+                if not self.procs.alive(self.agent_names()):
+                    self.ended_by = "every agent finished"
+                    return
+                started = [t.mission_start_ms for t in self.tails.values() if t.mission_start_ms is not None]
+                mission_t = self.sim_time - min(started) / 1000.0 if started else 0.0
+                if mission_t > t_max + self.req.end_grace_sim_s:
+                    self.ended_by = f"mission time past T_max + {self.req.end_grace_sim_s:g} s"
+                    return
+                if now > wall_deadline:
+                    self.ended_by = f"wall-clock limit of {wall_limit:.0f} s"
+                    return
+        finally:
+            link.close()
+
+    def _check_agents(self) -> None:
+        for name in self.agent_names():
+            child = self.procs.children[name]
+            rc = child.returncode()
+            if rc is None or name in self._reported:
+                continue
+            self._reported.add(name)
+            ids = self.sysids if name == HOST else [int(name.split("-")[1])]
+            for s in ids:
+                self.exit_codes[s] = rc
+            # exit 1 is a mission that ended without success (the agent's summary says why);
+            # anything else, or no summary at all, is a crash
+            wrote = all((agent_dir(self.run_dir, s) / "summary.json").exists() for s in ids)
+            if rc not in (0, 1) or not wrote:
+                for s in ids:
+                    self.crashed[s] = not child.stop_requested
+                self.notes.append(f"{name} exited with status {rc}" + ("" if wrote else " without a summary")
+                                  + f": {child.tail(3)}")
+
+    # ------------------------------------------------------------------ the whole run
+    def run(self, on_tick=None) -> dict:
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        started = time.monotonic()
+        interrupted = False
+        sim_start = None
+        previous = signal.signal(signal.SIGTERM, _raise_interrupt) if _main_thread() else None
+        try:
+            self.start_stub()
+            sim_start = self.sim_time
+            self._write_run_json()
+            self.start_agents()
+            self.watch(on_tick)
+            if self.procs.alive(self.agent_names()):  # a deadline: ask the agents to end (RTL) first
+                self.procs.stop(self.agent_names(), self.req.stop_grace_s)
+        except KeyboardInterrupt:
+            interrupted = True
+            self.ended_by = "interrupted"
+        finally:
+            self._shutdown()
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
+        self._check_agents()
+        wall_s = time.monotonic() - started
+        return self.write_summary(wall_s, interrupted, sim_start)
+
+    def _shutdown(self) -> None:
+        """Agents first (they land their vehicles on SIGTERM), then the autopilots. A second Ctrl-C
+        while this runs must not cut it short: SIGINT is ignored until everything is reaped."""
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN) if _main_thread() else None
+        try:
+            self.procs.stop_all([self.agent_names(), [n for n in self.procs.children if n.startswith(STUB)]],
+                                self.req.stop_grace_s)
+        finally:
+            if old is not None:
+                signal.signal(signal.SIGINT, old)
+
+    def _write_run_json(self) -> None:
+        data = {"config": str(self.config_path), "overrides": self.overrides, "vehicles": self.vehicles,
+                "speedup": self.speedup, "base_port": self.base_port, "in_process": self.req.in_process,
+                "control_port": self.base_port - 1, "ground_socket": self.base_port - 2,
+                "started": datetime.now().isoformat(timespec="seconds")}
+        (self.run_dir / "run.json").write_text(json.dumps(data, indent=1))
+
+    def write_summary(self, wall_s: float, interrupted: bool, sim_start) -> dict:
+        from .recording import merge_agent_recordings
+
+        rrd, rrd_note = merge_agent_recordings(self.run_dir, self.sysids, self.config)
+        sim_elapsed = self.sim_time - (sim_start or 0.0)
+        extra = {"speedup": self.speedup, "wall_s": wall_s, "sim_time_s": self.sim_time,
+                 "real_time_factor": sim_elapsed / wall_s if wall_s > 0 else None,
+                 "in_process": self.req.in_process, "ended_by": self.ended_by, "interrupted": interrupted,
+                 "crashed_agents": sorted(s for s, c in self.crashed.items() if c), "notes": self.notes,
+                 "radio": self.radio, "rrd": str(rrd) if rrd else None, "rrd_note": rrd_note,
+                 "run_dir": str(self.run_dir), "base_port": self.base_port}
+        ground = {"first_detection": self.fleet.first_detection}
+        summary = build_summary(self.config, self.run_dir, self.sysids, self.exit_codes, self.crashed, ground, extra)
+        (self.run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+        return summary
+
+    # ------------------------------------------------------------------ for the display
+    def vehicle_rows(self) -> list[dict]:
+        rows = []
+        out = {s: 0 for s in self.sysids}
+        into = {s: 0 for s in self.sysids}
+        for key, st in self.radio.items():
+            sender, receiver = (int(v) for v in key.split("->"))
+            out[sender] = max(out.get(sender, 0), st.get("sent", 0))
+            into[receiver] = into.get(receiver, 0) + st.get("delivered", 0)
+        for s in self.sysids:
+            view = self.fleet.vehicles.get(s)
+            tail = self.tails[s]
+            name = HOST if self.req.in_process else f"agent-{s}"
+            child = self.procs.children.get(name)
+            rc = child.returncode() if child else None
+            agent = "-" if child is None else ("running" if rc is None else f"exit {rc}")
+            if self.crashed.get(s):
+                agent = f"[red]CRASHED ({rc})[/red]"
+            rows.append({"sysid": s, "agent": agent,
+                         "state": (view.mission_state if view and view.mission_state else tail.state_label()),
+                         "mode": view.mode if view else "?", "armed": bool(view and view.armed),
+                         "x": view.arena_xy[0] if view and view.arena_xy else None,
+                         "y": view.arena_xy[1] if view and view.arena_xy else None,
+                         "alt": view.alt_rel if view else None, "frames_out": out.get(s), "frames_in": into.get(s),
+                         "detected": bool(view and view.detected_at_boot_s is not None),
+                         "samples_own": tail.own_samples, "samples_peer": tail.peer_samples})
+        return rows
+
+    def mission_time(self) -> float | None:
+        started = [t.mission_start_ms for t in self.tails.values() if t.mission_start_ms is not None]
+        return self.sim_time - min(started) / 1000.0 if started else None
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()

@@ -1,0 +1,61 @@
+"""The mission's Rerun recording: one id for all agents, their files merged into ``mission.rrd``.
+
+Each agent writes ``agents/<sysid>/agent.rrd`` under the run's shared recording id (in-process
+agents through ``observe.rerun_observer.RerunObserver``; agent processes when their command
+takes ``--rrd``); afterwards ``observe.rrd_merge.merge_recordings`` combines them and adds the
+ground truth, which only the orchestrator may know.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .run_summary import agent_dir
+
+AGENT_RRD = "agent.rrd"
+
+
+def agent_rrd(run_dir: Path, sysid: int) -> Path:
+    return agent_dir(run_dir, sysid) / AGENT_RRD
+
+
+def new_recording_id(name: str) -> str:
+    from swarm_mission.observe.rerun_observer import new_recording_id as make
+
+    return make(name)
+
+
+def agent_command_options() -> set[str]:
+    """The long options ``swarm-mission agent`` takes (so the orchestrator passes only those)."""
+    from swarm_mission.gcs.cli import build_parser
+
+    parser = build_parser()
+    for action in parser._subparsers._group_actions:  # argparse keeps subparsers here
+        agent = action.choices.get("agent")
+        if agent is not None:
+            return {opt for a in agent._actions for opt in a.option_strings}
+    return set()
+
+
+def merge_agent_recordings(run_dir: Path, sysids, config=None) -> tuple[Path | None, str]:
+    """Merge whatever agent recordings exist into ``run_dir/mission.rrd``: (path or None, a note)."""
+    paths = [p for p in (agent_rrd(run_dir, s) for s in sysids) if p.exists() and p.stat().st_size > 0]
+    if not paths:
+        return None, "no agent wrote a recording (agent processes need an --rrd option; --in-process records)"
+    try:
+        from swarm_mission.observe.rrd_merge import merge_recordings
+    except ImportError as exc:  # pragma: no cover - part of the project
+        return None, f"cannot merge recordings: {exc}"
+    truth = None
+    if config is not None:
+        from sitl_stub.world import SignalField
+
+        truth = SignalField(config.world)
+    out = Path(run_dir) / "mission.rrd"
+    try:
+        merged = merge_recordings(paths, out, truth=truth)
+    except (ValueError, OSError) as exc:
+        return None, f"merging {len(paths)} recordings failed: {exc}"
+    missing = len(list(sysids)) - len(paths)
+    note = f"merged {merged.inputs} agent recordings ({merged.chunks} chunks)"
+    return out, note + (f"; {missing} agent(s) left none" if missing else "")

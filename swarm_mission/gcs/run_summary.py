@@ -1,0 +1,186 @@
+"""``summary.json`` of a full-stack mission: the fast simulator's fields, per vehicle what its agent
+reported, and δ of every agent's final model against ground truth.
+
+The agents never see ground truth; the orchestrator may (architecture.md): δ is computed here, by
+refitting ``planning.planner.fit_model`` on each agent's journalled observations (own and peers')
+and scoring it over the same 100×100 grid as the fast simulator (``sim.metrics.mapping_error``).
+t_found and τ are mission time — the autopilot (sim) clock, from the first agent's mission start
+(the swarm's t = 0; each agent's own clock starts at its own takeoff) — never wall time.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from swarm_mission.sim.metrics import mapping_error, median, percentile, relative_completion_time
+
+GRID_SIZE = 100  # the fast simulator's δ grid (sim.engine.GRID_SIZE)
+
+# the fast simulator's flat fields, in its order (sim.result.MissionResult.SUMMARY_KEYS)
+SIM_FIELDS = ("found", "t_found", "tau", "mapping_rmse", "decisions", "planning_ms_median", "planning_ms_p95",
+              "max_samples", "robots", "variant", "seed")
+
+
+def agent_dir(run_dir: Path, sysid: int) -> Path:
+    return Path(run_dir) / "agents" / str(sysid)
+
+
+def read_agent_summary(directory: Path) -> dict | None:
+    """The agent's own ``summary.json`` (written at exit), or None if it wrote none."""
+    path = Path(directory) / "summary.json"
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def journal_observations(directory: Path, sysid: int):
+    """(X (n, 2), y (n,), JournalState) from the agent's journal; empty arrays when there is none."""
+    from swarm_mission.agent.journal import journal_path, replay
+
+    state = replay(journal_path(directory, sysid))
+    if not state.observations:
+        return np.zeros((0, 2)), np.zeros(0), state
+    X = np.array([(o.x, o.y) for o in state.observations], dtype=float)
+    y = np.array([o.value for o in state.observations], dtype=float)
+    return X, y, state
+
+
+def model_rmse(X: np.ndarray, y: np.ndarray, config, grid, truth) -> float | None:
+    """δ of the GP the agent would fit on (X, y); None with fewer than two samples."""
+    if len(y) < 2:
+        return None
+    from swarm_mission.planning.params import params_from_config
+    from swarm_mission.planning.planner import fit_model
+
+    model = fit_model(X, y, params_from_config(config))
+    return float(mapping_error(model.predict, grid, truth))
+
+
+def _first(d: dict, *keys, default=None):
+    for key in keys:
+        if key in d and d[key] is not None:
+            return d[key]
+    return default
+
+
+def vehicle_entry(sysid: int, summary: dict | None, state, n_obs: int, rmse: float | None, exit_code,
+                  crashed: bool) -> dict:
+    """One per_vehicle row: the agent's summary (``agent.summary.AgentSummary``) as it reported it,
+    plus what the orchestrator knows (its exit status, δ of its final model)."""
+    s = summary or {}
+    tunnel = s.get("tunnel") or {}
+    commands = s.get("commands") or {}
+    planning = (s.get("planning") or {}).get("times_ms") or []
+    end = (state.end or {}) if state is not None else {}
+    return {
+        "sysid": sysid,
+        "final_state": s.get("final_phase") or end.get("phase"),
+        "success": s.get("success"),
+        "reason": s.get("reason") or end.get("reason"),
+        "error": s.get("error") or None,
+        "found": bool(s.get("found", False)),
+        "found_by": s.get("found_by"),
+        "t_found": s.get("t_found"),
+        "commands_rejected": commands.get("rejected"),
+        "commands_timed_out": commands.get("timed_out"),
+        "rejections": commands.get("rejections", []),
+        "tunnel_frames_sent": tunnel.get("frames_sent"),
+        "tunnel_frames_received": tunnel.get("frames_received"),
+        "tunnel_frames_dropped": tunnel.get("dropped_malformed"),
+        "tunnel_duplicates": tunnel.get("duplicates"),
+        "decisions": s.get("decisions", state.decisions if state is not None else None),
+        "planning_ms": [float(v) for v in planning],
+        "planning_ms_median": median(planning),
+        "planning_ms_p95": percentile(planning, 95.0),
+        "observations": s.get("observations_total", n_obs),
+        "observations_own": s.get("observations_own"),
+        "observations_journalled": n_obs,
+        "mapping_rmse": rmse,
+        "t_end": s.get("t_end"),
+        "wall_s": s.get("wall_s"),
+        "exit_code": exit_code,
+        "crashed": crashed,
+        "agent_summary": summary is not None,
+    }
+
+
+def build_summary(config, run_dir: Path, sysids, exit_codes: dict, crashed: dict, ground: dict,
+                  extra: dict) -> dict:
+    """Everything ``summary.json`` holds. ``ground``: what the orchestrator saw on the ground link
+    (the first source detection by the vehicles' own detector, sim time at the end)."""
+    from sitl_stub.world import SignalField
+
+    grid, truth = SignalField(config.world).grid(GRID_SIZE)
+    vehicles, rmses, planning, finds = [], [], [], []
+    mission_starts = []
+    for sysid in sysids:
+        directory = agent_dir(run_dir, sysid)
+        summary = read_agent_summary(directory)
+        X, y, state = journal_observations(directory, sysid)
+        start_ms = (summary or {}).get("mission_start_ms") or state.mission_start_ms
+        if start_ms is not None:
+            mission_starts.append(start_ms / 1000.0)
+        rmse = model_rmse(X, y, config, grid, truth)
+        entry = vehicle_entry(sysid, summary, state, len(y), rmse, exit_codes.get(sysid), crashed.get(sysid, False))
+        entry["mission_start_sim_s"] = None if start_ms is None else start_ms / 1000.0
+        if not entry["found"] and state.ending and "found" in str(state.ending.get("reason", "")):
+            entry["found"] = True
+        vehicles.append(entry)
+        if rmse is not None:
+            rmses.append(rmse)
+        planning += entry["planning_ms"]
+        # each agent's mission time starts at its own takeoff; the sim clock is common to all
+        if entry["found_by"] == sysid and entry["t_found"] is not None and start_ms is not None:
+            finds.append((start_ms / 1000.0 + float(entry["t_found"]), sysid))
+    swarm_start = min(mission_starts) if mission_starts else None
+    t_found = finder = None
+    if finds and swarm_start is not None:
+        found_at, finder = min(finds)
+        t_found = found_at - swarm_start
+    detection = ground.get("first_detection")  # (sysid, sim s) from the ground link's SRC_DET
+    detector_t_found = None if detection is None or swarm_start is None else detection[1] - swarm_start
+    found = bool(finds) or any(v["found"] for v in vehicles)
+    # the agents do not report samples per decision: the most any agent knew bounds it from above
+    samples = [v["observations"] for v in vehicles if v["observations"] is not None]
+    decisions = [v["decisions"] for v in vehicles if v["decisions"] is not None]
+    result = {
+        "found": found,
+        "t_found": t_found,
+        "tau": relative_completion_time(t_found, config.t_idealized),
+        "mapping_rmse": float(np.mean(rmses)) if rmses else None,
+        "decisions": int(sum(decisions)) if decisions else None,
+        "planning_ms_median": median(planning),
+        "planning_ms_p95": percentile(planning, 95.0),
+        "max_samples": int(max(samples)) if samples else None,
+        "robots": len(list(sysids)),
+        "variant": config.planner.variant,
+        "seed": config.mission.seed,
+        "config": config.name,
+        "t_idealized": config.t_idealized,
+        "finder": finder,
+        "mapping_robots": len(rmses),
+        "detector_first": None if detection is None else {"sysid": detection[0], "sim_time_s": detection[1],
+                                                          "mission_time_s": detector_t_found},
+        "mission_start_sim_s": swarm_start,
+        **extra,
+        "per_vehicle": vehicles,
+    }
+    return _plain(result)
+
+
+def _plain(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
