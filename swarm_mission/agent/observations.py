@@ -87,6 +87,16 @@ class ObservationLog:
         return X, y
 
 
+def plausible(obs: Observation, arena, max_abs_value: float) -> bool:
+    """A peer's sample we are willing to fit: inside the arena (with the tunnel codec's margin, for
+    GPS noise at the edges) and with a value no signal of this mission could have. A peer that lies
+    beyond these bounds is counted and dropped; within them nothing can tell a lie from a reading."""
+    (x0, x1), (y0, y1) = arena
+    mx, my = 0.125 * (x1 - x0), 0.125 * (y1 - y0)
+    return (x0 - mx <= obs.x <= x1 + mx and y0 - my <= obs.y <= y1 + my and math.isfinite(obs.value)
+            and abs(obs.value) <= max_abs_value)
+
+
 def tag_reading(kf, time_boot_ms: int, value: float) -> tuple[float, float, float] | None:
     """(x, y, mission time) of a reading stamped ``time_boot_ms``, from the filter; None before its first fix."""
     if not kf.initialized or not math.isfinite(value):

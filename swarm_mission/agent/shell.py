@@ -32,7 +32,7 @@ from swarm_mission.agent import state_machine as sm
 from swarm_mission.agent.geofence import clamp_to_geofence
 from swarm_mission.agent.journal import Journal, journal_path, replay
 from swarm_mission.agent.link import AutopilotLink, CommandRejected, CommandTimeout, ConnectError, mav, mode_name
-from swarm_mission.agent.observations import ObservationLog, tag_reading
+from swarm_mission.agent.observations import ObservationLog, plausible, tag_reading
 from swarm_mission.agent.peers import PeerTable
 from swarm_mission.agent.summary import AgentSummary, PlanningTimes
 from swarm_mission.agent.swarm_link import SwarmLink
@@ -53,6 +53,7 @@ STARTUP_TELEMETRY_WAIT_S = 3.0  # wall: first position / landed state before jud
 HEARTBEAT_PERIOD_S = 1.0
 SWARM_HEARTBEAT_PERIOD_S = 2.0
 FOUND_REPEAT_GAP_S = 0.2
+PLAUSIBLE_SIGNAL_FACTOR = 100.0  # a peer's sample beyond this many times planner.max_signal is a lie
 
 
 @dataclass(frozen=True)
@@ -101,6 +102,7 @@ class MissionAgent:
         self.obs = ObservationLog(spec.sysid)
         self.peers = PeerTable(spec.sysid, cfg.agent.peer_timeout_s)
         self.rng = np.random.default_rng([cfg.mission.seed, spec.sysid])
+        self.max_abs_value = PLAUSIBLE_SIGNAL_FACTOR * cfg.planner.max_signal
         self.acceptance_m = cfg.agent.acceptance_radius_m or 0.05 * cfg.mission.speed * cfg.mission.horizon
         self.summary = AgentSummary(sysid=spec.sysid)
         self.planning = PlanningTimes()
@@ -370,6 +372,9 @@ class MissionAgent:
         self._observe("on_message", event, self.sysid, now, "delivered")
         if isinstance(event, tunnel.ObservationsReceived):
             for o in event.observations:
+                if not plausible(o, self.config.world.arena, self.max_abs_value):
+                    self.summary.peer_samples_implausible += 1
+                    continue
                 if self.obs.add(o) and self.journal is not None:
                     self.journal.observation(o)
         elif isinstance(event, tunnel.PlanReceived):

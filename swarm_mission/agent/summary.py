@@ -48,6 +48,7 @@ class AgentSummary:
     observations_total: int = 0
     observations_own: int = 0
     observations_duplicate: int = 0
+    peer_samples_implausible: int = 0  # peers' samples dropped as impossible (outside the arena, absurd values)
     link_losses: int = 0
     resumed: bool = False  # started from a non-empty journal
     transitions: int = 0

@@ -32,19 +32,23 @@ class BootClock:
         self.now_ms: int | None = None  # the latest unwrapped stamp
 
     def unwrap(self, raw_ms: int) -> int:
-        raw = int(raw_ms) & 0xFFFFFFFF
-        if self.raw_ms is not None and self.raw_ms - raw > _WRAP_MS // 2:
-            self.wraps += 1
-        self.raw_ms = raw
-        t = raw + self.wraps * _WRAP_MS
-        self.now_ms = t if self.now_ms is None else max(self.now_ms, t)
+        t = self.peek(raw_ms)
+        if self.now_ms is None or t >= self.now_ms:  # a late stamp from before a wrap does not move the clock
+            self.raw_ms = int(raw_ms) & 0xFFFFFFFF
+            self.wraps = t >> 32
+            self.now_ms = t
         return t
 
     def peek(self, raw_ms: int) -> int:
-        """Unwrap a stamp without advancing (for a sample stamped a little in the past)."""
+        """Unwrap a stamp without advancing: the candidate nearest the latest one (within half the range)."""
         raw = int(raw_ms) & 0xFFFFFFFF
-        wraps = self.wraps + (1 if self.raw_ms is not None and self.raw_ms - raw > _WRAP_MS // 2 else 0)
-        return raw + wraps * _WRAP_MS
+        t = raw + self.wraps * _WRAP_MS
+        if self.raw_ms is not None:
+            if self.raw_ms - raw > _WRAP_MS // 2:
+                t += _WRAP_MS
+            elif raw - self.raw_ms > _WRAP_MS // 2:
+                t -= _WRAP_MS
+        return t
 
 
 class VehicleTracker:

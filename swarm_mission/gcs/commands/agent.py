@@ -31,7 +31,8 @@ def register(subparsers) -> None:
                         help="autopilot link, pymavlink spelling (udpout:HOST:PORT, udpin:, tcp:, /dev/tty...,BAUD)")
     parser.add_argument("--swarm", required=True, metavar="URL", help="swarm link (TUNNEL frames), same spelling")
     parser.add_argument("--journal", metavar="DIR", help="journal directory (a restarted agent resumes from it)")
-    parser.add_argument("--summary", metavar="PATH", help="write the agent's final summary as JSON")
+    parser.add_argument("--summary", metavar="PATH",
+                        help="write the agent's final summary as JSON (default with --journal: DIR/summary.json)")
     parser.add_argument("--robot-index", type=int, help="place in the first-decision fan (default: the sysid)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override any config key, VALUE in TOML syntax (repeatable)")
@@ -67,8 +68,9 @@ def run(args: argparse.Namespace) -> int:
     except ConnectError as exc:
         raise UserError(f"vehicle {args.sysid} unreachable: {exc}") from None
     print(summary.one_line(), flush=True)
-    if args.summary:
-        path = Path(args.summary)
+    summary_path = args.summary or (str(Path(args.journal) / "summary.json") if args.journal else None)
+    if summary_path:
+        path = Path(summary_path)
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(summary.to_dict(), indent=1, default=str))
     if summary.error:

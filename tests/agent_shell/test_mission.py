@@ -1,0 +1,132 @@
+"""Three agents fly Case 1 against the real sitl_stub over UDP, to FOUND and down, while a fourth radio
+port lies and garbage hits the agents' own sockets. Their observation sets must agree sample by sample."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import os
+import socket
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from swarm_mission.agent.shell import run_agents
+from swarm_mission.observe.base import RecordingObserver
+from swarm_mission.protocol import tunnel
+from swarm_mission.types import Observation
+
+from agent_shell_helpers import case1, run_in_loop, specs_for
+
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
+
+
+class _Sink:
+    def __init__(self):
+        self.data = b""
+
+    def write(self, buf):
+        self.data = bytes(buf)
+
+
+def frame(msg, sysid: int, compid: int = 191) -> bytes:
+    sink = _Sink()
+    mav.MAVLink(sink, srcSystem=sysid, srcComponent=compid).send(msg)
+    return sink.data
+
+
+async def liar_and_garbage(stub, config, stop: asyncio.Event) -> dict:
+    """Vehicle 4 has no agent: its radio port is ours. Also throw junk straight at the agents' sockets."""
+    sent = {"garbage_tunnel": 0, "other_type": 0, "implausible": 0, "direct_junk": 0}
+    arena = config.world.arena
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.setblocking(False)
+    radio = ("127.0.0.1", stub.endpoint(4).swarm_port)
+    hb = mav.MAVLink_heartbeat_message(mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
+    try:
+        sock.sendto(frame(hb, 4), radio)
+        await asyncio.sleep(0.5)
+        rounds = 0
+        while not stop.is_set() and rounds < 40:
+            rounds += 1
+            junk = tunnel.tunnel_message(os.urandom(40), config.agent.tunnel_payload_type)
+            sock.sendto(frame(junk, 4), radio)
+            sent["garbage_tunnel"] += 1
+            sock.sendto(frame(tunnel.tunnel_message(b"\x01\x02", 40000), 4), radio)
+            sent["other_type"] += 1
+            lie = tunnel.PeerUpdate(4, rounds, 1.0 + rounds, (Observation(1.0, 1.0, 1e9, 1.0, 4, rounds),),
+                                    (1.2, 1.2), (1.2, 1.3))
+            for payload in tunnel.encode_update(lie, arena, config.agent.tunnel_payload_type):
+                sock.sendto(frame(tunnel.tunnel_message(payload, config.agent.tunnel_payload_type), 4), radio)
+            sent["implausible"] += 1
+            for s in (1, 2, 3):  # junk and another system's traffic, straight at the agent's autopilot socket
+                client = stub.vehicle_state(s)["autopilot_client"]
+                if client:
+                    sock.sendto(os.urandom(30), client)
+                    sock.sendto(frame(hb, 77, 1), client)
+                    sent["direct_junk"] += 1
+            await asyncio.sleep(0.25)
+    finally:
+        sock.close()
+    return sent
+
+
+def observation_map(agent_obs: list[Observation]) -> dict:
+    return {(o.vehicle, o.seq): o for o in agent_obs}
+
+
+@pytest.mark.timeout(150)
+def test_three_agents_fly_case1_to_found_and_land(make_stub, tmp_path):
+    config = case1(3)
+    stub = make_stub(config, speedup=20.0, vehicles=4)
+    specs = specs_for(stub, config, journal_dir=tmp_path)
+    observer = RecordingObserver()
+
+    async def scenario():
+        stop_liar = asyncio.Event()
+        liar = asyncio.create_task(liar_and_garbage(stub, config, stop_liar))
+        summaries = await run_agents(specs, observer=observer)
+        stop_liar.set()
+        return summaries, await liar
+
+    summaries, lies = run_in_loop(scenario(), timeout=120)
+    for s in summaries:
+        assert not s.error, s.error
+        assert s.final_phase == "done" and s.success, s.one_line()
+        assert s.found and s.found_by == summaries[0].found_by
+        assert s.decisions >= 3 and s.observations_own > 10
+        assert s.commands["rejected"] == 0 and s.commands["accepted"] >= 5
+        assert s.planning["count"] == s.decisions
+        assert s.tunnel["frames_sent"] > 0 and s.tunnel["frames_ok"] > 0
+        assert s.tunnel["dropped_malformed"] > 0 and s.tunnel["ignored_other_type"] > 0
+        assert s.peer_samples_implausible > 0
+        assert s.autopilot_link["bad_data"] > 0 and s.autopilot_link["other_systems"] > 0
+        assert s.errors == 0
+    finder = summaries[0].found_by
+    t_found = next(s.t_found for s in summaries if s.sysid == finder)
+    assert 0 < t_found < config.mission.t_max
+    for sysid in (1, 2, 3):
+        v = stub.vehicle_state(sysid)
+        assert v["landed"] and not v["armed"], v
+
+    # Every agent ends with the same observation set: all its own samples and every peer's
+    # (no radio loss here, and each agent broadcasts its last leg's samples as the mission ends).
+    from swarm_mission.agent.journal import journal_path, replay
+
+    sets = {s.sysid: observation_map(replay(journal_path(tmp_path, s.sysid)).observations) for s in summaries}
+    assert {len(v) for v in sets.values()} == {summaries[0].observations_total}
+    keys = {sysid: set(m) for sysid, m in sets.items()}
+    assert keys[1] == keys[2] == keys[3]
+    assert {k[0] for k in keys[1]} == {1, 2, 3}
+    q = tunnel.Quantizer.for_arena(config.world.arena).max_error
+    for sysid, m in sets.items():
+        for key, o in m.items():
+            own = sets[key[0]][key]  # the sample as its taker recorded it
+            assert abs(o.x - own.x) <= q[0] + 1e-12 and abs(o.y - own.y) <= q[1] + 1e-12
+            assert math.isclose(o.value, own.value, rel_tol=1e-6, abs_tol=1e-7)
+            assert abs(o.t - own.t) <= 0.0005
+
+    # The observer saw the mission: transitions, observations, plans, the find, the end.
+    kinds = {kind for kind, _ in observer.events}
+    assert {"state", "observation", "plan", "message", "found", "mission_end", "event"} <= kinds
+    assert len(observer.of("mission_end")) == 3
