@@ -16,6 +16,7 @@ Only ``observe/`` imports rerun; the core and the simulator see the observer pro
 from __future__ import annotations
 
 import math
+import re
 import uuid
 from pathlib import Path
 from typing import Any, Iterable
@@ -30,6 +31,9 @@ from . import rerun_layout as layout
 from .base import NullObserver
 
 MAX_GP_GRID = 64
+# Free-form agent events are graded by what they say (a failsafe or a rejected command stands out).
+WARN_WORDS = re.compile(r"\b(failsafe|reject\w*|denied|lost|timeout|timed out|warn\w*|geofence|rtl)\b", re.I)
+ERROR_WORDS = re.compile(r"\b(error\w*|crash\w*|failed)\b", re.I)
 
 
 def new_recording_id(mission_name: str = "mission") -> str:
@@ -146,6 +150,15 @@ class RerunObserver(NullObserver):
 
     # --- helpers ------------------------------------------------------------------------------
 
+    @property
+    def owner(self) -> int | None:
+        """The one vehicle this file records (an agent's own file), else None."""
+        return next(iter(self.vehicles)) if self.vehicles is not None and len(self.vehicles) == 1 else None
+
+    @property
+    def prefix(self) -> str:
+        return f"v{self.owner}: " if self.owner is not None else ""
+
     def wants(self, vehicle: int | None) -> bool:
         return vehicle is None or self.vehicles is None or int(vehicle) in self.vehicles
 
@@ -206,8 +219,8 @@ class RerunObserver(NullObserver):
             self.stream.send_blueprint(layout.mission_blueprint(ids, arena=self.arena))
         for v in ids:
             self.steps[v], self.decisions[v], self.replans[v], self.paths[v], self.missed[v] = 0, 0, 0, [], 0
-        self.event(0.0, f"mission start: {config.name}, {n_robots} vehicles, variant {config.planner.variant}, "
-                        f"seed {config.mission.seed}", kind="start")
+        self.event(0.0, f"{self.prefix}mission start: {config.name}, {n_robots} vehicles, variant "
+                        f"{config.planner.variant}, seed {config.mission.seed}", vehicle=self.owner, kind="start")
 
     def on_observation(self, robot: int, obs: Any) -> None:
         if not self.wants(robot):
@@ -312,13 +325,17 @@ class RerunObserver(NullObserver):
             return
         word = text.split(maxsplit=1)[0].strip(":").lower() if text.strip() else "event"
         if level is None:
-            level = "WARN" if word.startswith(("failsafe", "reject", "warn", "link")) else (
-                "ERROR" if word.startswith("error") else "INFO")
+            level = "ERROR" if ERROR_WORDS.search(text) else "WARN" if WARN_WORDS.search(text) else "INFO"
         self.event(t, text, vehicle=robot, kind=kind or word, level=level)
 
     def on_mission_end(self, result: Any) -> None:
-        t_end = float(getattr(result, "t_end", self._last_t))
-        for summary in getattr(result, "per_robot", None) or []:
+        """``result``: the simulator's ``MissionResult``, or an agent's summary (an object or a dict with
+        at least ``found``, ``t_end``; ``finder``, ``t_found`` when found)."""
+        def get(key, default=None):
+            return result.get(key, default) if isinstance(result, dict) else getattr(result, key, default)
+
+        t_end = float(get("t_end", self._last_t))
+        for summary in get("per_robot") or []:
             vehicle = summary.robot
             if not self.wants(vehicle) or not summary.path:
                 continue
@@ -331,13 +348,13 @@ class RerunObserver(NullObserver):
         values = {k: v for k, v in flat.items() if isinstance(v, (bool, int, float, str))}
         if values:
             self.stream.send_property(layout.RESULT_PROPERTY, rr.AnyValues(**values))
-        if getattr(result, "found", False):
-            text = f"mission end: found by v{result.finder} at t={result.t_found:.2f} s"
-            if getattr(result, "tau", None) is not None:
-                text += f" (τ={result.tau:.3f})"
+        if get("found", False):
+            text = f"mission end: found by v{get('finder')} at t={float(get('t_found', t_end)):.2f} s"
+            if get("tau") is not None:
+                text += f" (τ={get('tau'):.3f})"
         else:
             text = f"mission end: source not found by t={t_end:.2f} s"
-        self.event(t_end, text, kind="end")
+        self.event(t_end, self.prefix + text, vehicle=self.owner, kind="end")
         self.close()
 
     def close(self) -> None:

@@ -291,3 +291,19 @@ def recording_files(path: str | Path) -> list[Path]:
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file or folder")
     return [path]
+
+
+def blueprint_views(path: str | Path) -> list[tuple[str, str]]:
+    """(view class, name) of every view in the file's blueprint(s): '2D', 'TimeSeries', 'TextLog', ..."""
+    reader = RrdReader(path)
+    views = []
+    for store in reader.blueprints():
+        for chunk in reader.stream(store=store):
+            batch = chunk.to_record_batch()
+            if "ViewBlueprint:class_identifier" not in batch.schema.names:
+                continue
+            classes = batch.column("ViewBlueprint:class_identifier").to_pylist()
+            names = (batch.column("ViewBlueprint:display_name").to_pylist()
+                     if "ViewBlueprint:display_name" in batch.schema.names else [None] * len(classes))
+            views += [(_single(c), _single(n)) for c, n in zip(classes, names) if c is not None]
+    return sorted(views, key=lambda v: (v[0], v[1] or ""))
