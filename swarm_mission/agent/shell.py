@@ -652,6 +652,8 @@ class MissionAgent:
                 self._post(sm.PlanFailed(request.request_id, f"{type(exc).__name__}: {exc}"))
                 continue
             self.planning.add(plan.timings_ms.get("total", math.nan), plan.first_decision)
+            if not plan.first_decision and hasattr(self.observer, "on_model"):  # optional (the Rerun GP images)
+                self._observe("on_model", self.sysid, t, X, y, plan.hyper)
             self.warm_start = plan.hyper
             self.last_plan = plan
             self._post(sm.PlanReady(plan.waypoint, request.request_id))

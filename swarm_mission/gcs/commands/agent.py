@@ -33,6 +33,8 @@ def register(subparsers) -> None:
     parser.add_argument("--journal", metavar="DIR", help="journal directory (a restarted agent resumes from it)")
     parser.add_argument("--summary", metavar="PATH",
                         help="write the agent's final summary as JSON (default with --journal: DIR/summary.json)")
+    parser.add_argument("--rrd", metavar="PATH", help="record this agent's part of the mission as a Rerun file")
+    parser.add_argument("--recording-id", help="the mission's shared Rerun recording id (with --rrd)")
     parser.add_argument("--robot-index", type=int, help="place in the first-decision fan (default: the sysid)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override any config key, VALUE in TOML syntax (repeatable)")
@@ -40,11 +42,17 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-def run(args: argparse.Namespace) -> int:
-    from swarm_mission.gcs.cli import UserError
+def _user_error(text: str) -> int:
+    # Printed here rather than raised as gcs.cli.UserError: under ``python -m swarm_mission.gcs.cli``
+    # (how the orchestrator starts agents) that module runs as __main__, and an exception class
+    # imported from swarm_mission.gcs.cli is not the one its main() catches.
+    print(f"swarm-mission: {text}", file=sys.stderr)
+    return 2
 
+
+def run(args: argparse.Namespace) -> int:
     if not 1 <= args.sysid <= 255:
-        raise UserError(f"--sysid must be in 1..255, got {args.sysid}")
+        return _user_error(f"--sysid must be in 1..255, got {args.sysid}")
     config = load_config(args.config, args.overrides)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
@@ -52,7 +60,15 @@ def run(args: argparse.Namespace) -> int:
     from swarm_mission.agent.shell import AgentSpec, MissionAgent
 
     spec = AgentSpec(config, args.sysid, args.autopilot, args.swarm, args.journal, args.robot_index)
-    agent = MissionAgent(spec)
+    observer = None
+    if args.rrd:
+        from swarm_mission.observe.rerun_observer import RerunObserver
+
+        Path(args.rrd).parent.mkdir(parents=True, exist_ok=True)
+        # truth stays out: agents never know it (the orchestrator adds it when merging)
+        observer = RerunObserver(args.rrd, recording_id=args.recording_id or f"agent-{args.sysid}",
+                                 vehicles=[args.sysid], log_truth=False, log_wall_time=False)
+    agent = MissionAgent(spec, observer)
 
     async def main() -> object:
         loop = asyncio.get_running_loop()
@@ -66,7 +82,10 @@ def run(args: argparse.Namespace) -> int:
     try:
         summary = asyncio.run(main())
     except ConnectError as exc:
-        raise UserError(f"vehicle {args.sysid} unreachable: {exc}") from None
+        return _user_error(f"vehicle {args.sysid} unreachable: {exc}")
+    finally:
+        if observer is not None:
+            observer.close()
     print(summary.one_line(), flush=True)
     summary_path = args.summary or (str(Path(args.journal) / "summary.json") if args.journal else None)
     if summary_path:
