@@ -1,0 +1,141 @@
+"""``swarm-mission sim`` end to end: stub + agents over UDP, summary.json, nothing left running.
+
+Each test runs the command as a child process (as a user would) on a free port range, with no
+fixed ground destination, and checks afterwards that every PID the run recorded is gone.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from gcs_helpers import ROOT, wait_for
+from swarm_mission.gcs.processes import pid_alive
+
+pytestmark = [pytest.mark.integration]
+
+SIM_FIELDS = ("found", "t_found", "tau", "mapping_rmse", "decisions", "planning_ms_median", "planning_ms_p95",
+              "max_samples", "robots", "variant", "seed")
+VEHICLE_FIELDS = ("final_state", "commands_rejected", "tunnel_frames_sent", "tunnel_frames_received",
+                  "tunnel_frames_dropped", "planning_ms", "observations", "found", "t_found", "mapping_rmse")
+
+
+def start_sim(out: Path, *args: str) -> subprocess.Popen:
+    argv = [sys.executable, "-m", "swarm_mission.gcs.cli", "sim", "configs/case1.toml", "--out", str(out),
+            "--ground", "", "--no-display", *args]
+    return subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def recorded_pids(out: Path) -> dict[str, int]:
+    return {name: entry["pid"] for name, entry in json.loads((out / "pids.json").read_text()).items()}
+
+
+def assert_nothing_left(out: Path) -> None:
+    pids = recorded_pids(out)
+    assert pids, "no children recorded"
+    assert wait_for(lambda: not any(pid_alive(p) for p in pids.values()), 5), \
+        {n: p for n, p in pids.items() if pid_alive(p)}
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+def test_sim_three_vehicles_finds_the_source_and_writes_the_summary(tmp_path):
+    out = tmp_path / "run"
+    proc = start_sim(out, "--vehicles", "3", "--speedup", "15", "--base-port", "24600")
+    text, _ = proc.communicate(timeout=110)
+    assert proc.returncode == 0, text
+    s = json.loads((out / "summary.json").read_text())
+    for key in SIM_FIELDS:
+        assert key in s, key
+    assert s["found"] and s["robots"] == 3 and s["variant"] == "bayes-swarm" and s["seed"] == 0
+    assert 0 < s["t_found"] < 100 and s["tau"] == pytest.approx((s["t_found"] - s["t_idealized"]) / s["t_idealized"])
+    # mission time is the sim clock: the agents' t_found agrees with the vehicles' own detector
+    assert abs(s["detector_first"]["mission_time_s"] - s["t_found"]) < 1.5
+    assert 0 <= s["mapping_rmse"] < 0.2 and s["mapping_robots"] == 3
+    assert s["decisions"] >= 3 and s["planning_ms_median"] > 0 and s["max_samples"] > 10
+    assert s["ended_by"] == "every agent finished" and not s["crashed_agents"] and not s["interrupted"]
+    assert s["real_time_factor"] > 5
+    assert [v["sysid"] for v in s["per_vehicle"]] == [1, 2, 3]
+    for v in s["per_vehicle"]:
+        for key in VEHICLE_FIELDS:
+            assert key in v, key
+        assert v["final_state"] == "done" and v["exit_code"] == 0 and v["agent_summary"]
+        assert v["tunnel_frames_sent"] > 0 and v["tunnel_frames_received"] > 0
+        assert v["observations"] > v["observations_own"]  # peers' samples arrived
+    assert "found by vehicle" in text
+    assert_nothing_left(out)
+
+
+def _wait_mission_started(out: Path, vehicles, timeout=40.0) -> bool:
+    def started():
+        for s in vehicles:
+            path = out / "agents" / str(s) / f"agent-{s}.jsonl"
+            if not path.exists() or b'"k":"plan"' not in path.read_bytes():
+                return False
+        return True
+    return wait_for(started, timeout, step=0.1)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(90)
+def test_sigint_mid_mission_stops_every_process(tmp_path):
+    out = tmp_path / "run"
+    proc = start_sim(out, "--vehicles", "3", "--speedup", "10")
+    try:
+        assert _wait_mission_started(out, (1, 2, 3)), proc.stdout.read() if proc.poll() is not None else "timeout"
+        assert len(recorded_pids(out)) == 4  # stub + 3 agents
+        proc.send_signal(signal.SIGINT)
+        text, _ = proc.communicate(timeout=40)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, text
+    s = json.loads((out / "summary.json").read_text())
+    assert s["interrupted"] and s["ended_by"] == "interrupted" and not s["crashed_agents"]
+    assert_nothing_left(out)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+def test_a_crashed_agent_is_reported_and_the_rest_fly_on_in_process_too(tmp_path):
+    """SIGKILL one agent process mid-mission: the others finish, the crash is in the summary, exit 1."""
+    out = tmp_path / "run"
+    proc = start_sim(out, "--vehicles", "3", "--speedup", "15")
+    try:
+        assert _wait_mission_started(out, (1, 2, 3))
+        os.kill(recorded_pids(out)["agent-2"], signal.SIGKILL)
+        text, _ = proc.communicate(timeout=100)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1, text
+    s = json.loads((out / "summary.json").read_text())
+    assert s["crashed_agents"] == [2]
+    v2 = s["per_vehicle"][1]
+    assert v2["crashed"] and v2["exit_code"] == -signal.SIGKILL and not v2["agent_summary"]
+    assert "agent-2 exited with status -9" in " ".join(s["notes"])
+    assert [v["final_state"] for v in s["per_vehicle"] if v["sysid"] != 2] == ["done", "done"]
+    assert "CRASHED" in text
+    assert_nothing_left(out)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+def test_in_process_agents_fly_the_mission_and_record_it(tmp_path):
+    out = tmp_path / "run"
+    proc = start_sim(out, "--vehicles", "2", "--speedup", "15", "--in-process")
+    text, _ = proc.communicate(timeout=110)
+    assert proc.returncode == 0, text
+    s = json.loads((out / "summary.json").read_text())
+    assert s["found"] and s["in_process"] and s["robots"] == 2
+    assert sorted(recorded_pids(out)) == ["agents", "stub"]
+    assert all(v["final_state"] == "done" for v in s["per_vehicle"])
+    assert s["rrd"] and (out / "mission.rrd").stat().st_size > 0
+    assert_nothing_left(out)
