@@ -114,11 +114,13 @@ class RerunObserver(NullObserver):
     the ground truth, when the caller passes one. ``gp_grid`` (≤ 64) and ``gp_every``: the GP
     images' size and how often (every k-th replan of each vehicle). ``log_wall_time``: keep
     Rerun's wall-clock ``log_time`` timeline (useful live; noise for a simulated mission).
+    ``config``: set the recording up at once (arena, blueprint) rather than at ``on_mission_start``.
     """
 
     def __init__(self, path: str | Path, *, recording_id: str, application_id: str = layout.APPLICATION_ID,
                  vehicles: Iterable[int] | None = None, log_truth: bool = True, gp_grid: int = 48,
-                 gp_every: int = 1, truth_grid: int = 100, blueprint: bool = True, log_wall_time: bool = True):
+                 gp_every: int = 1, truth_grid: int = 100, blueprint: bool = True, log_wall_time: bool = True,
+                 config: Any = None):
         if not 2 <= gp_grid <= MAX_GP_GRID:
             raise ValueError(f"gp_grid must be in [2, {MAX_GP_GRID}], got {gp_grid}")
         if gp_every < 1:
@@ -134,6 +136,7 @@ class RerunObserver(NullObserver):
         self.stream = open_recording(self.path, recording_id, application_id=application_id,
                                      log_wall_time=log_wall_time)
         self.closed = False
+        self.config = None
         self.arena = None
         self.n_max = None
         self.value_range = (0.0, 1.0)
@@ -147,6 +150,8 @@ class RerunObserver(NullObserver):
         self._named: set[str] = set()  # scalar entities whose legend is logged
         self._image_frames: set[int] = set()  # vehicles whose GP image transforms are logged
         self._last_t = 0.0
+        if config is not None:
+            self.setup(config)
 
     # --- helpers ------------------------------------------------------------------------------
 
@@ -182,10 +187,15 @@ class RerunObserver(NullObserver):
         self.stream.log(entity, rr.Scalars([float(value)]))
 
     def event(self, t: float, text: str, *, vehicle: int | None = None, kind: str = "event",
-              level: str = "INFO") -> None:
+              level: str = "INFO", finder: int | None = None) -> None:
+        """One line of the event log; ``kind``, ``vehicle`` (and ``finder``) ride along for readers."""
         self.at(t, vehicle)
-        extra = rr.AnyValues(kind=kind) if vehicle is None else rr.AnyValues(kind=kind, vehicle=int(vehicle))
-        self.stream.log(layout.EVENTS, rr.TextLog(text, level=level), extra)
+        extra = {"kind": kind}
+        if vehicle is not None:
+            extra["vehicle"] = int(vehicle)
+        if finder is not None:
+            extra["finder"] = int(finder)
+        self.stream.log(layout.EVENTS, rr.TextLog(text, level=level), rr.AnyValues(**extra))
 
     def log_position(self, vehicle: int, point) -> None:
         self.stream.log(layout.position(vehicle), rr.Points2D(
@@ -199,7 +209,15 @@ class RerunObserver(NullObserver):
 
     # --- the observer protocol ----------------------------------------------------------------
 
-    def on_mission_start(self, config: Any, n_robots: int, truth: Any) -> None:
+    def setup(self, config: Any, n_robots: int | None = None) -> None:
+        """The static part of the recording (arena, frames, blueprint, mission property), once.
+
+        Runs at ``on_mission_start``, or at construction when the observer is given ``config=``
+        (an agent that starts observing before its mission starts)."""
+        if self.config is not None:
+            return
+        self.config = config
+        n_robots = int(n_robots or config.mission.robots)
         world = config.world
         self.arena = world.arena
         self.n_max = int(config.planner.n_max)
@@ -209,30 +227,31 @@ class RerunObserver(NullObserver):
         ids = sorted(self.vehicles) if self.vehicles is not None else list(range(1, n_robots + 1))
         self.stream.send_recording_name(f"{config.name} seed {config.mission.seed}")
         self.stream.send_property(layout.MISSION_PROPERTY, rr.AnyValues(
-            config=config.name, robots=int(n_robots), variant=config.planner.variant,
+            config=config.name, robots=n_robots, variant=config.planner.variant,
             seed=int(config.mission.seed), t_max=float(config.mission.t_max), recording_id=self.recording_id))
         log_frames(self.stream)
         log_arena(self.stream, self.arena)
-        if truth is not None and self.log_truth:
-            log_truth(self.stream, truth, grid=self.truth_grid, value_range=self.value_range)
         if self.blueprint:
             self.stream.send_blueprint(layout.mission_blueprint(ids, arena=self.arena))
-        for v in ids:
-            self.steps[v], self.decisions[v], self.replans[v], self.paths[v], self.missed[v] = 0, 0, 0, [], 0
+
+    def on_mission_start(self, config: Any, n_robots: int, truth: Any) -> None:
+        self.setup(config, n_robots)
+        if truth is not None and self.log_truth:
+            log_truth(self.stream, truth, grid=self.truth_grid, value_range=self.value_range)
         self.event(0.0, f"{self.prefix}mission start: {config.name}, {n_robots} vehicles, variant "
                         f"{config.planner.variant}, seed {config.mission.seed}", vehicle=self.owner, kind="start")
 
     def on_observation(self, robot: int, obs: Any) -> None:
-        if not self.wants(robot):
+        sampler = int(getattr(obs, "vehicle", robot) or robot)  # observations are filed under who took them
+        if not self.wants(sampler):
             return
-        self.at(obs.t, robot)
-        self.stream.log(layout.observations(robot), rr.Points2D(
+        self.at(obs.t, sampler)
+        self.stream.log(layout.observations(sampler), rr.Points2D(
             [[obs.x, obs.y]], radii=[self.marker / 2],
             colors=value_colors([obs.value], *self.value_range), draw_order=layout.DRAW_OBSERVATIONS),
             rr.AnyValues(value=float(obs.value)))
-        self.scalar(robot, "signal", obs.value)
-        if getattr(obs, "vehicle", robot) == robot:  # its own sample: where it was at obs.t
-            self.log_position(robot, (obs.x, obs.y))
+        self.scalar(sampler, "signal", obs.value)
+        self.log_position(sampler, (obs.x, obs.y))  # where it was at obs.t
 
     def on_plan(self, robot: int, t: float, position: Any, plan: Any, leg: Any) -> None:
         if not self.wants(robot):
@@ -307,11 +326,16 @@ class RerunObserver(NullObserver):
 
     def on_found(self, robot: int, t: float, position: Any) -> None:
         if not self.wants(robot):
+            if self.owner is not None:  # an agent heard a peer's FOUND: its file says so, under its own id
+                self.event(t, f"v{self.owner}: FOUND heard from v{robot} at t={t:.2f} s, at "
+                              f"({float(position[0]):.3f}, {float(position[1]):.3f})", vehicle=self.owner,
+                           kind="found_heard", finder=robot)
             return
         self.at(t, robot)
         self.log_position(robot, position)
         self.event(t, f"FOUND: v{robot} within ε of the source at t={t:.2f} s, at "
-                      f"({float(position[0]):.3f}, {float(position[1]):.3f})", vehicle=robot, kind="found")
+                      f"({float(position[0]):.3f}, {float(position[1]):.3f})", vehicle=robot, kind="found",
+                   finder=robot)
 
     def on_state(self, robot: int, t: float, phase: Any, reason: str = "") -> None:
         if self.wants(robot):
@@ -344,12 +368,14 @@ class RerunObserver(NullObserver):
             self.at(t_end, vehicle)
             self.log_path(vehicle, points)
             self.log_position(vehicle, points[-1])
-        flat = result.summary() if hasattr(result, "summary") else (result if isinstance(result, dict) else {})
+        flat = (result.summary() if hasattr(result, "summary") else result.to_dict() if hasattr(result, "to_dict")
+                else result if isinstance(result, dict) else {})
         values = {k: v for k, v in flat.items() if isinstance(v, (bool, int, float, str))}
         if values:
             self.stream.send_property(layout.RESULT_PROPERTY, rr.AnyValues(**values))
         if get("found", False):
-            text = f"mission end: found by v{get('finder')} at t={float(get('t_found', t_end)):.2f} s"
+            finder = get("finder", get("found_by"))  # MissionResult.finder, AgentSummary.found_by
+            text = f"mission end: found by v{finder} at t={float(get('t_found') or t_end):.2f} s"
             if get("tau") is not None:
                 text += f" (τ={get('tau'):.3f})"
         else:

@@ -173,7 +173,8 @@ class Event:
     level: str
     text: str
     kind: str | None = None
-    vehicle: int | None = None
+    vehicle: int | None = None  # whose event (None: the mission's)
+    finder: int | None = None  # FOUND events: who found the source
 
 
 @dataclass
@@ -232,20 +233,22 @@ def read_events(recording: Recording) -> list[Event]:
             return batch.column(name).to_pylist() if name in names else [None] * n
 
         texts, levels, kinds, vehicles = col("TextLog:text"), col("TextLog:level"), col("kind"), col("vehicle")
+        finders = col("finder")
         ids = _row_ids(batch)
         for i in range(n):
             if texts[i] is not None:
-                vehicle = _single(vehicles[i])
+                vehicle, finder = _single(vehicles[i]), _single(finders[i])
                 rows.append(((float(t[i]), ids[i]),
                              Event(float(t[i]), _single(levels[i]) or "INFO", _single(texts[i]), _single(kinds[i]),
-                                   None if vehicle is None else int(vehicle))))
+                                   None if vehicle is None else int(vehicle), None if finder is None else int(finder))))
     rows.sort(key=lambda r: r[0])
     return [event for _, event in rows]
 
 
 def mission_report(recording: Recording) -> MissionReport:
     events = read_events(recording)
-    found_events = [e for e in events if e.kind == "found"]
+    # The finder's own FOUND; else (its file missing from a merge) the first FOUND a peer heard.
+    found_events = [e for e in events if e.kind == "found"] or [e for e in events if e.kind == "found_heard"]
     span = recording.time_range()
     per_vehicle = []
     for v in recording.vehicles():
@@ -261,8 +264,9 @@ def mission_report(recording: Recording) -> MissionReport:
     result = recording.property(layout.RESULT_PROPERTY) if recording.has(f"__properties/{layout.RESULT_PROPERTY}") else {}
     first = found_events[0] if found_events else None
     found_position = None
-    if first is not None and first.vehicle is not None:
-        positions = recording.column(layout.position(first.vehicle), "Points2D:positions")
+    finder = None if first is None else first.finder if first.finder is not None else first.vehicle
+    if first is not None and first.kind == "found" and finder is not None:
+        positions = recording.column(layout.position(finder), "Points2D:positions")
         at = [p for t, p in zip(positions.times, positions.values) if t <= first.t + 1e-9]
         if at:
             found_position = tuple(float(c) for c in at[-1][0])
@@ -271,7 +275,7 @@ def mission_report(recording: Recording) -> MissionReport:
         files=[str(p) for p in recording.paths], vehicles=recording.vehicles(),
         t_start=span[0] if span else None, t_end=span[1] if span else None,
         duration_s=(span[1] - span[0]) if span else None,
-        found=first is not None, finder=first.vehicle if first else None, t_found=first.t if first else None,
+        found=first is not None, finder=finder, t_found=first.t if first else None,
         found_position=found_position, has_truth=recording.has(layout.TRUTH_SOURCE),
         blueprints=recording.blueprints, mission=mission, result=result, per_vehicle=per_vehicle, events=events)
 

@@ -13,7 +13,8 @@ import pytest
 
 from swarm_mission.observe import rerun_layout as layout
 from swarm_mission.observe.rerun_observer import MAX_GP_GRID, RerunObserver, new_recording_id
-from swarm_mission.observe.rrd_reader import Recording, blueprint_views, image_shapes, images, read_events
+from swarm_mission.observe.rrd_reader import (Recording, blueprint_views, image_shapes, images, mission_report,
+                                              read_events)
 
 VEHICLES = [1, 2, 3]
 
@@ -67,7 +68,7 @@ def test_found_event_names_the_finder(recording, fastsim_recording):
     found = [e for e in read_events(recording) if e.kind == "found"]
     assert len(found) == 1
     assert found[0].vehicle == result["finder"] and found[0].t == pytest.approx(result["t_found"])
-    assert found[0].level == "INFO" and found[0].text.startswith("FOUND")
+    assert found[0].level == "INFO" and found[0].text.startswith("FOUND") and found[0].finder == result["finder"]
 
 
 def test_gp_images_only_at_replans_and_bounded(recording, fastsim_recording, case1_config):
@@ -168,6 +169,7 @@ def test_agent_events_levels_and_no_truth(tmp_path, case1_config):
     observer.on_mission_end({"found": False, "t_end": 4.0})
     recording = Recording(path)
     assert recording.recording_id == "m-1" and recording.vehicles() == [2]
+    assert len(recording.column(layout.observations(2), "Points2D:positions")) == 1
     assert not recording.has(layout.TRUTH_FIELD) and recording.has(layout.ARENA)
     events = read_events(recording)
     by_kind = {e.kind: e for e in events}
@@ -175,6 +177,22 @@ def test_agent_events_levels_and_no_truth(tmp_path, case1_config):
     assert by_kind["failsafe"].level == "WARN" and by_kind["command"].level == "WARN"
     assert [e.kind for e in events][0] == "start" and events[-1].kind == "end" and events[-1].t == 4.0
     assert all(e.vehicle == 2 for e in events)
+
+
+def test_agent_observer_set_up_from_its_config_hears_a_peers_found(tmp_path, case1_config):
+    """An agent that never calls on_mission_start still gets the arena and blueprint (config=)."""
+    path = tmp_path / "agent1.rrd"
+    observer = RerunObserver(path, recording_id="m-2", vehicles=[1], config=case1_config, log_truth=False)
+    observer.on_found(3, 12.5, (1.9, 2.28))  # a peer's FOUND, as the agent learns it
+    observer.on_mission_end({"found": True, "found_by": 3, "t_found": 12.5, "t_end": 14.0, "decisions": 4})
+    recording = Recording(path)
+    assert recording.has(layout.ARENA) and blueprint_views(path)
+    events = read_events(recording)
+    assert [e.kind for e in events] == ["found_heard", "end"]
+    assert events[0].vehicle == 1 and "from v3" in events[0].text and "found by v3" in events[1].text
+    assert recording.property(layout.RESULT_PROPERTY)["found_by"] == 3
+    report = mission_report(recording)
+    assert report.found and report.finder == 3 and report.t_found == 12.5
 
 
 @pytest.mark.skipif(shutil.which("rerun", path=os.path.dirname(os.sys.executable)) is None,
