@@ -3,6 +3,10 @@
 The fast simulator calls these methods in event order, with mission time in seconds. Every
 method has a no-op default in ``NullObserver``, so an observer implements only what it needs
 (subclass ``NullObserver``). Observers must not change what they are given.
+
+Optional hooks, called only on observers that define them (``getattr``): ``on_model(robot, t, X, y,
+hyper)`` after a model-based plan (the data and GP hyperparameters the robot planned with; the
+Rerun observer draws the GP from them), and ``on_state`` in the agents.
 """
 
 from __future__ import annotations
