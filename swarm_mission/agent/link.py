@@ -103,6 +103,7 @@ class MavlinkConnection:
         self.accept: Callable[[object], bool] = lambda msg: True  # source filter
         self._readable = asyncio.Event()
         self._fd = getattr(self.conn, "fd", None)
+        self._datagrams = isinstance(self.conn, mavutil.mavudp)
         self._loop: asyncio.AbstractEventLoop | None = None
         self._closed = False
 
@@ -139,25 +140,48 @@ class MavlinkConnection:
         handled = 0
         while handled < MAX_DRAIN and not self._closed:
             try:
-                msg = self.conn.recv_msg()
-            except Exception:  # a parser or socket error: count it and carry on with the next datagram
+                msgs = self._read()
+            except Exception:  # a parser or socket error: count it and carry on with the next read
                 self.counters.recv_errors += 1
                 log.debug("%s: receive error", self.name, exc_info=True)
                 continue
-            if msg is None:
+            if msgs is None:
                 break
-            handled += 1
-            if msg.get_type() == "BAD_DATA":
-                self.counters.bad_data += 1
-                continue
-            self.counters.rx += 1
-            if not self.accept(msg):
-                self.counters.other_systems += 1
-                continue
-            self.dispatch(msg)
+            for msg in msgs:
+                handled += 1
+                if msg.get_type() == "BAD_DATA":
+                    self.counters.bad_data += 1
+                    continue
+                self.counters.rx += 1
+                if not self.accept(msg):
+                    self.counters.other_systems += 1
+                    continue
+                self.dispatch(msg)
         if handled >= MAX_DRAIN:
             self._readable.set()  # more may be waiting: come back after others had their turn
         return handled
+
+    def _read(self) -> list | None:
+        """The messages of one read; None when nothing is waiting."""
+        if not self._datagrams:  # a byte stream (serial, TCP): frames may span reads
+            msg = self.conn.recv_msg()
+            return None if msg is None else [msg]
+        data = self.conn.recv()
+        if not data:
+            return None
+        # One datagram holds whole frames: parse it alone, so junk in one (a stray 0xFD that
+        # starts a "frame" of garbage) can never swallow the real frames of the next.
+        p = self.mav
+        try:
+            msgs = p.parse_buffer(data) or []
+        finally:
+            if p.buf_len():
+                self.counters.bad_data += 1
+            p.buf = bytearray()
+            p.buf_index = 0
+            p.expected_length = mav.HEADER_LEN_V1 + 2
+            p.have_prefix_error = False
+        return msgs
 
     def dispatch(self, msg) -> None:
         for handler in (*self.table.get(msg.get_type(), ()), *self.table.get("*", ())):

@@ -96,7 +96,7 @@ def test_three_agents_fly_case1_to_found_and_land(make_stub, tmp_path):
         assert s.found and s.found_by == summaries[0].found_by
         assert s.decisions >= 3 and s.observations_own > 10
         assert s.commands["rejected"] == 0 and s.commands["accepted"] >= 5
-        assert s.planning["count"] == s.decisions
+        assert s.planning["count"] - s.decisions in (0, 1)  # a plan may finish after the mission ended
         assert s.tunnel["frames_sent"] > 0 and s.tunnel["frames_ok"] > 0
         assert s.tunnel["dropped_malformed"] > 0 and s.tunnel["ignored_other_type"] > 0
         assert s.peer_samples_implausible > 0
@@ -130,3 +130,30 @@ def test_three_agents_fly_case1_to_found_and_land(make_stub, tmp_path):
     kinds = {kind for kind, _ in observer.events}
     assert {"state", "observation", "plan", "message", "found", "mission_end", "event"} <= kinds
     assert len(observer.of("mission_end")) == 3
+
+
+@pytest.mark.timeout(150)
+def test_with_radio_loss_every_broadcast_sample_arrived_or_was_counted_lost(make_stub, tmp_path):
+    config = case1(3, "radio.loss=0.3")
+    stub = make_stub(config, speedup=20.0)
+    summaries = run_in_loop(run_agents(specs_for(stub, config, journal_dir=tmp_path)), timeout=120)
+    for s in summaries:
+        assert not s.error and s.final_phase == "done" and s.success, s.one_line()
+    from swarm_mission.agent.journal import journal_path, replay
+
+    keys = {s.sysid: {(o.vehicle, o.seq) for o in replay(journal_path(tmp_path, s.sysid)).observations}
+            for s in summaries}
+    radio = stub.stats()["radio"]
+    lost_somewhere = 0
+    for sender in (1, 2, 3):
+        own = {k for k in keys[sender] if k[0] == sender}
+        for receiver in (1, 2, 3):
+            if receiver == sender:
+                continue
+            missing = own - keys[receiver]
+            lost_packets = radio[f"{sender}->{receiver}"]["lost"]
+            # one radio packet is one TUNNEL frame: at most SAMPLES_PER_FRAGMENT samples each
+            assert len(missing) <= tunnel.SAMPLES_PER_FRAGMENT * lost_packets, (sender, receiver)
+            assert keys[receiver] & own, (sender, receiver)  # and most did arrive
+            lost_somewhere += len(missing)
+    assert lost_somewhere > 0  # the loss was real

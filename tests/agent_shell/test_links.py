@@ -1,0 +1,122 @@
+"""The links against the real stub and a fake autopilot: COMMAND_ACK matching (rejected / timeout),
+other systems ignored, garbage counted, a failing handler skipped; an agent whose arming is denied
+fails cleanly after its retries."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import socket
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from swarm_mission.agent.link import AutopilotLink, CommandRejected, CommandTimeout, ConnectError
+from swarm_mission.agent.shell import MissionAgent
+
+from agent_shell_helpers import case1, free_port_range, run_in_loop, specs_for
+
+pytestmark = [pytest.mark.integration]
+
+
+class _Sink:
+    data = b""
+
+    def write(self, buf):
+        self.data = bytes(buf)
+
+
+def frame(msg, sysid, compid=1) -> bytes:
+    sink = _Sink()
+    mav.MAVLink(sink, srcSystem=sysid, srcComponent=compid).send(msg)
+    return sink.data
+
+
+HEARTBEAT = mav.MAVLink_heartbeat_message(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                          mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0, mav.MAV_STATE_STANDBY, 3)
+
+
+@pytest.mark.timeout(30)
+def test_commands_against_the_stub_accept_and_reject(make_stub):
+    stub = make_stub(case1(1), speedup=5.0)
+    ep = stub.endpoint(1)
+
+    async def scenario():
+        link = AutopilotLink(ep.autopilot_url, 1, command_timeout_s=0.5, command_retries=1)
+        link.start()
+        rx = asyncio.create_task(link.link.receive_forever())
+        try:
+            await link.wait_heartbeat(5.0)
+            assert await link.set_mode("GUIDED") == mav.MAV_RESULT_ACCEPTED
+            stub.inject_fault("deny_arm", 1)
+            with pytest.raises(CommandRejected) as rejected:
+                await link.command_long(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+            assert rejected.value.result == mav.MAV_RESULT_FAILED and rejected.value.result_name == "MAV_RESULT_FAILED"
+            how = await link.request_streams({mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0})
+            return link.stats, how
+        finally:
+            rx.cancel()
+            link.close()
+
+    stats, how = run_in_loop(scenario(), 20)
+    assert how == "interval"
+    assert stats.accepted == 2 and stats.rejected == 1 and stats.retries == 0
+    assert stats.rejections == [("MAV_CMD_COMPONENT_ARM_DISARM", "MAV_RESULT_FAILED")]
+
+
+@pytest.mark.timeout(30)
+def test_fake_autopilot_timeouts_other_systems_garbage_and_failing_handlers():
+    port = free_port_range(1)
+    fake = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    fake.bind(("127.0.0.1", port))
+    fake.setblocking(False)
+    seen = []
+
+    async def scenario():
+        loop = asyncio.get_running_loop()
+        link = AutopilotLink(f"udpout:127.0.0.1:{port}", 5, command_timeout_s=0.2, command_retries=2)
+        link.link.on("HEARTBEAT", lambda m: 1 / 0)  # a broken handler: logged, counted, skipped
+        link.link.on("HEARTBEAT", lambda m: seen.append(m.get_srcSystem()))
+        link.start()
+        rx = asyncio.create_task(link.link.receive_forever())
+        try:
+            hello = asyncio.create_task(link.wait_heartbeat(1.0))
+            data, agent_addr = await loop.sock_recvfrom(fake, 4096)  # the agent says hello first
+            fake.sendto(frame(HEARTBEAT, 9), agent_addr)  # another system: ignored
+            fake.sendto(os.urandom(64), agent_addr)  # garbage
+            with pytest.raises(ConnectError):
+                await hello
+            fake.sendto(frame(HEARTBEAT, 5), agent_addr)
+            await link.wait_heartbeat(2.0)
+            with pytest.raises(CommandTimeout) as timeout:  # the fake never ACKs
+                await link.command_long(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+            assert timeout.value.attempts == 3
+            # an ACK for another component, then a late one for nobody: neither crashes anything
+            fake.sendto(frame(mav.MAVLink_command_ack_message(400, 0, 0, 0, 5, 42), 5), agent_addr)
+            await asyncio.sleep(0.1)
+            return link
+        finally:
+            rx.cancel()
+            link.close()
+
+    try:
+        link = run_in_loop(scenario(), 20)
+    finally:
+        fake.close()
+    c = link.link.counters
+    assert seen == [5]
+    assert c.other_systems >= 1 and c.bad_data >= 1 and c.handler_errors == 1
+    assert link.stats.timed_out == 1 and link.stats.retries == 2
+
+
+@pytest.mark.timeout(60)
+def test_agent_whose_arming_is_denied_fails_cleanly(make_stub):
+    config = case1(1, "agent.command_timeout_s=0.5")
+    stub = make_stub(config, speedup=10.0)
+    stub.inject_fault("deny_arm", 1)
+    spec = specs_for(stub, config)[0]
+    summary = run_in_loop(MissionAgent(spec).run(), 40)
+    assert summary.final_phase == "failed" and not summary.success
+    assert summary.reason == "arm rejected (MAV_RESULT_FAILED) 3 times"
+    assert summary.commands["rejected"] == 3
+    assert not stub.vehicle_state(1)["armed"]
