@@ -51,11 +51,11 @@ def mission_table(rows: list[dict], title: str, caption: str = "") -> Table:
     table = Table(title=title, title_justify="left", caption=caption, caption_justify="left")
     for name, justify in (("sysid", "right"), ("agent", "left"), ("mission state", "left"), ("mode", "left"),
                           ("armed", "left"), ("x m", "right"), ("y m", "right"), ("alt m", "right"),
-                          ("frames out", "right"), ("frames in", "right"), ("detector", "left")):
+                          ("radio out", "right"), ("radio in", "right"), ("detector", "left")):
         table.add_column(name, justify=justify)
     for r in rows:
         table.add_row(str(r["sysid"]), r["agent"], r["state"], r["mode"], "ARMED" if r["armed"] else "-",
                       _num(r["x"], ".2f"), _num(r["y"], ".2f"), _num(r["alt"], ".2f"),
-                      _num(r["frames_out"], "d"), _num(r["frames_in"], "d"),
+                      _num(r["radio_out"], "d"), _num(r["radio_in"], "d"),
                       "[bold green]SOURCE[/bold green]" if r["detected"] else "")
     return table

@@ -41,6 +41,10 @@ from .run_summary import agent_dir, build_summary
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_CONFIG = ROOT / "configs" / "case1.toml"
+# ``python -m swarm_mission.gcs.cli`` would run cli.py as __main__, a second copy of the module
+# whose UserError the commands (importing swarm_mission.gcs.cli) do not raise: errors would be
+# tracebacks instead of one line and exit 2. Calling main() of the imported module avoids that.
+CLI = ["-c", "import sys; from swarm_mission.gcs.cli import main; sys.exit(main(sys.argv[1:]))"]
 STUB = "stub"
 HOST = "agents"  # the one child of --in-process
 
@@ -181,7 +185,7 @@ class Mission:
         for s in self.sysids:
             port = self.base_port + step * (s - 1)
             directory = agent_dir(self.run_dir, s)
-            argv = [sys.executable, "-m", "swarm_mission.gcs.cli", "agent", "--config", str(self.config_path),
+            argv = [sys.executable, *CLI, "agent", "--config", str(self.config_path),
                     "--sysid", str(s), "--autopilot", f"udpout:127.0.0.1:{port}",
                     "--swarm", f"udpout:127.0.0.1:{port + 1}", "--journal", str(directory),
                     "--summary", str(directory / "summary.json"), *sets]
@@ -338,7 +342,7 @@ class Mission:
                          "mode": view.mode if view else "?", "armed": bool(view and view.armed),
                          "x": view.arena_xy[0] if view and view.arena_xy else None,
                          "y": view.arena_xy[1] if view and view.arena_xy else None,
-                         "alt": view.alt_rel if view else None, "frames_out": out.get(s), "frames_in": into.get(s),
+                         "alt": view.alt_rel if view else None, "radio_out": out.get(s), "radio_in": into.get(s),
                          "detected": bool(view and view.detected_at_boot_s is not None),
                          "samples_own": tail.own_samples, "samples_peer": tail.peer_samples})
         return rows

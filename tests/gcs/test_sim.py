@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from gcs_helpers import ROOT, wait_for
+from swarm_mission.gcs.orchestrator import CLI
 from swarm_mission.gcs.processes import pid_alive
 
 pytestmark = [pytest.mark.integration]
@@ -28,7 +29,7 @@ VEHICLE_FIELDS = ("final_state", "commands_rejected", "tunnel_frames_sent", "tun
 
 
 def start_sim(out: Path, *args: str) -> subprocess.Popen:
-    argv = [sys.executable, "-m", "swarm_mission.gcs.cli", "sim", "configs/case1.toml", "--out", str(out),
+    argv = [sys.executable, *CLI, "sim", "configs/case1.toml", "--out", str(out),
             "--ground", "", "--no-display", *args]
     return subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
