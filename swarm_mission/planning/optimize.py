@@ -54,14 +54,15 @@ def in_box(x: np.ndarray, box, tol: float = 1e-9) -> np.ndarray:
     return (x[:, 0] >= x0 - tol) & (x[:, 0] <= x1 + tol) & (x[:, 1] >= y0 - tol) & (x[:, 1] <= y1 + tol)
 
 
-def disk_candidates(position: np.ndarray, reach: float, count: int) -> np.ndarray:
-    """Vogel's sunflower over the disk plus an even ring on its boundary (where long legs end)."""
+def disk_candidates(position: np.ndarray, reach: float, count: int, rotation: float = 0.0) -> np.ndarray:
+    """Vogel's sunflower over the disk plus an even ring on its boundary (where long legs end),
+    the whole pattern turned by ``rotation`` radians."""
     i = np.arange(count)
     r = reach * np.sqrt((i + 0.5) / count)
-    theta = i * _GOLDEN_ANGLE
+    theta = i * _GOLDEN_ANGLE + rotation
     inner = position + np.column_stack([r * np.cos(theta), r * np.sin(theta)])
     ring_n = max(16, count // 4)
-    phi = np.linspace(0.0, 2.0 * math.pi, ring_n, endpoint=False)
+    phi = np.linspace(0.0, 2.0 * math.pi, ring_n, endpoint=False) + rotation
     ring = position + reach * np.column_stack([np.cos(phi), np.sin(phi)])
     return np.vstack([inner, ring, position[None, :]])
 
@@ -78,10 +79,13 @@ def _distinct_best(points: np.ndarray, values: np.ndarray, k: int, min_sep: floa
 
 
 def maximize_in_disk(f: Objective, position, reach: float, box, candidates: int = 400, starts: int = 6,
-                     seeds: np.ndarray | None = None) -> Maximum:
-    """max f(x) s.t. ‖x − x_r‖ ≤ reach, x in box (asynchronous Bayes-Swarm)."""
+                     seeds: np.ndarray | None = None, rng: np.random.Generator | None = None) -> Maximum:
+    """max f(x) s.t. ‖x − x_r‖ ≤ reach, x in box (asynchronous Bayes-Swarm).
+
+    With ``rng`` the candidate pattern is turned by a random angle (random multi-start)."""
     x_r = np.asarray(position, dtype=float)
-    pool = disk_candidates(x_r, reach, candidates)
+    rotation = float(rng.uniform(0.0, 2.0 * math.pi)) if rng is not None else 0.0
+    pool = disk_candidates(x_r, reach, candidates, rotation)
     if seeds is not None and len(seeds):
         pool = np.vstack([pool, np.asarray(seeds, dtype=float).reshape(-1, 2)])
     pool = project_into_disk(pool, x_r, reach, box)
@@ -116,14 +120,15 @@ def maximize_in_disk(f: Objective, position, reach: float, box, candidates: int 
 
 
 def maximize_on_circle(f: Objective, position, reach: float, box, candidates: int = 400,
-                       starts: int = 6) -> Maximum:
+                       starts: int = 6, rng: np.random.Generator | None = None) -> Maximum:
     """max f(x) s.t. ‖x − x_r‖ = reach, x in box (Bayes-Swarm-Sync).
 
     If no point of the circle lies in the arena (an arena smaller than a leg), the circle
     is clipped into the box and the leg is shorter: ``clipped`` reports it.
     """
     x_r = np.asarray(position, dtype=float)
-    phi = np.linspace(0.0, 2.0 * math.pi, candidates, endpoint=False)
+    rotation = float(rng.uniform(0.0, 2.0 * math.pi)) if rng is not None else 0.0
+    phi = np.linspace(0.0, 2.0 * math.pi, candidates, endpoint=False) + rotation
 
     def on_circle(angles):
         angles = np.atleast_1d(angles)

@@ -96,15 +96,17 @@ def fit_model(X: np.ndarray, y: np.ndarray, params: PlannerParams, warm_start: G
     return gp.fit(X, y, warm_start=warm_start, fit_subset=subset)
 
 
-def model_argmax(gp: GaussianProcess, arena, best_observed: np.ndarray, grid: int = 25, starts: int = 4
-                 ) -> np.ndarray:
+def model_argmax(gp: GaussianProcess, arena, best_observed: np.ndarray, grid: int = 25, starts: int = 4,
+                 rng: np.random.Generator | None = None) -> np.ndarray:
     """x̄* = argmax μ over the arena: L-BFGS-B from the best observed location (Algorithm 1's
-    x̂₀) and from the best points of a coarse grid of μ."""
+    x̂₀), from the best points of a coarse grid of μ and (with ``rng``) from one random point."""
     (x0, x1), (y0, y1) = arena
     gx, gy = np.meshgrid(np.linspace(x0, x1, grid), np.linspace(y0, y1, grid))
     coarse = np.column_stack([gx.ravel(), gy.ravel()])
     mu = gp.predict(coarse)
     seeds = [best_observed] + [coarse[i] for i in np.argsort(-mu)[: starts - 1]]
+    if rng is not None:
+        seeds.append(np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)]))
 
     def negative(x):
         m, g = gp.mean_and_gradient(x.reshape(1, 2))
@@ -211,7 +213,7 @@ def decide(position, X, y, peer_plans, params: PlannerParams, mission_time: floa
     Xd, yd = downsample(X, y, params.n_max)
     gp = fit_model(Xd, yd, params, warm_start)
     watch.lap("fit")
-    x_star = model_argmax(gp, params.arena, Xd[int(np.argmax(yd))])
+    x_star = model_argmax(gp, params.arena, Xd[int(np.argmax(yd))], rng=rng)
     watch.lap("x_star")
 
     peers = [p for p in peer_plans if p.vehicle != robot_index]
@@ -236,12 +238,13 @@ def decide(position, X, y, peer_plans, params: PlannerParams, mission_time: floa
     objective = Acquisition(position, x_star, sigma_field, alpha, params, W, peer_mean, peer_std)
     if params.variant == "sync":
         best = maximize_on_circle(objective, position, params.reach, params.arena,
-                                  candidates=params.optimizer_candidates, starts=params.optimizer_starts)
+                                  candidates=params.optimizer_candidates, starts=params.optimizer_starts, rng=rng)
     else:
         # Seeds: the reachable point closest to x̄*, and to the best observation (Algorithm 1's x̂₀).
         seeds = np.vstack([x_star, Xd[int(np.argmax(yd))]])
         best = maximize_in_disk(objective, position, params.reach, params.arena,
-                                candidates=params.optimizer_candidates, starts=params.optimizer_starts, seeds=seeds)
+                                candidates=params.optimizer_candidates, starts=params.optimizer_starts, seeds=seeds,
+                                rng=rng)
     watch.lap("optimize")
 
     omega, sigma, gamma = (float(v[0]) for v in objective.terms(best.point.reshape(1, 2)))
