@@ -16,8 +16,11 @@ Only ``observe/`` imports rerun; the core and the simulator see the observer pro
 from __future__ import annotations
 
 import math
+import os
 import re
 import uuid
+import warnings
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -53,13 +56,19 @@ def open_recording(path: str | Path, recording_id: str, *, application_id: str =
     return stream
 
 
+_VIRIDIS: np.ndarray | None = None
+
+
 def value_colors(values, lo: float, hi: float) -> np.ndarray:
     """Viridis colours (uint8 RGB) of ``values`` scaled into [lo, hi]: observations coloured by value."""
-    from matplotlib import colormaps
+    global _VIRIDIS
+    if _VIRIDIS is None:  # a 256-entry table once: matplotlib per point costs ~0.5 ms
+        from matplotlib import colormaps
 
+        _VIRIDIS = (colormaps["viridis"](np.linspace(0.0, 1.0, 256))[:, :3] * 255).astype(np.uint8)
     span = hi - lo if hi > lo else 1.0
     scaled = np.clip((np.asarray(values, float) - lo) / span, 0.0, 1.0)
-    return (colormaps["viridis"](scaled)[..., :3] * 255).astype(np.uint8)
+    return _VIRIDIS[np.rint(scaled * 255).astype(int)]
 
 
 def cell_centres(arena, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -115,12 +124,17 @@ class RerunObserver(NullObserver):
     images' size and how often (every k-th replan of each vehicle). ``log_wall_time``: keep
     Rerun's wall-clock ``log_time`` timeline (useful live; noise for a simulated mission).
     ``config``: set the recording up at once (arena, blueprint) rather than at ``on_mission_start``.
+    ``sample_batch``: samples are buffered and written as columns at each replan, FOUND, the end,
+    or every ``sample_batch`` samples (logging them one by one cost ~1 ms each).
+    ``background_models``: draw GP images on a worker thread (agents: keeps the event loop free).
+    ``compact``: rewrite the file with compacted chunks when it is closed (about half the size).
     """
 
     def __init__(self, path: str | Path, *, recording_id: str, application_id: str = layout.APPLICATION_ID,
-                 vehicles: Iterable[int] | None = None, log_truth: bool = True, gp_grid: int = 48,
+                 vehicles: Iterable[int] | None = None, log_truth: bool = True, gp_grid: int = 32,
                  gp_every: int = 1, truth_grid: int = 100, blueprint: bool = True, log_wall_time: bool = True,
-                 config: Any = None):
+                 config: Any = None, sample_batch: int = 64, background_models: bool = False,
+                 compact: bool = True):
         if not 2 <= gp_grid <= MAX_GP_GRID:
             raise ValueError(f"gp_grid must be in [2, {MAX_GP_GRID}], got {gp_grid}")
         if gp_every < 1:
@@ -147,6 +161,14 @@ class RerunObserver(NullObserver):
         self.missed: dict[int, int] = {}
         self.gp_images = 0
         self.marker = 0.02  # marker radius (m), rescaled to the arena at mission start
+        self.sample_batch = sample_batch
+        self.compact = compact
+        # An agent's event loop should not wait ~10-50 ms per GP image: draw them on a worker thread
+        # (numpy releases the GIL in the linear algebra).
+        self._worker = ThreadPoolExecutor(1, thread_name_prefix="rerun-gp") if background_models else None
+        self._jobs: list = []
+        self._samples: dict[int, list[tuple]] = {}  # vehicle -> buffered (t, step, x, y, value)
+        self._styled: set[int] = set()  # vehicles whose static look is logged
         self._named: set[str] = set()  # scalar entities whose legend is logged
         self._image_frames: set[int] = set()  # vehicles whose GP image transforms are logged
         self._last_t = 0.0
@@ -176,15 +198,18 @@ class RerunObserver(NullObserver):
         else:
             self.stream.set_time(layout.STEP, sequence=self.steps.get(vehicle, 0))
 
-    def scalar(self, vehicle: int, name: str, value: float | None) -> None:
-        if value is None or not math.isfinite(float(value)):
-            return
+    def scalar_style(self, vehicle: int, name: str) -> str:
         entity = layout.scalar(vehicle, name)
         if entity not in self._named:  # a legend name and the vehicle's colour, once
             self._named.add(entity)
             self.stream.log(entity, rr.SeriesLines(names=[f"v{vehicle} {name}"], colors=[layout.vehicle_color(vehicle)]),
                             static=True)
-        self.stream.log(entity, rr.Scalars([float(value)]))
+        return entity
+
+    def scalar(self, vehicle: int, name: str, value: float | None) -> None:
+        if value is None or not math.isfinite(float(value)):
+            return
+        self.stream.log(self.scalar_style(vehicle, name), rr.Scalars([float(value)]))
 
     def event(self, t: float, text: str, *, vehicle: int | None = None, kind: str = "event",
               level: str = "INFO", finder: int | None = None) -> None:
@@ -197,15 +222,53 @@ class RerunObserver(NullObserver):
             extra["finder"] = int(finder)
         self.stream.log(layout.EVENTS, rr.TextLog(text, level=level), rr.AnyValues(**extra))
 
+    def style(self, vehicle: int) -> None:
+        """Static look of a vehicle's entities, once: the rows over time then carry only data."""
+        if vehicle in self._styled:
+            return
+        self._styled.add(vehicle)
+        color, m = [layout.vehicle_color(vehicle)], self.marker
+        log = self.stream.log
+        log(layout.position(vehicle), rr.Points2D.from_fields(radii=[m], colors=color, labels=[f"v{vehicle}"],
+                                                              draw_order=layout.DRAW_POSITION), static=True)
+        log(layout.path(vehicle), rr.LineStrips2D.from_fields(radii=[m / 4], colors=color,
+                                                              draw_order=layout.DRAW_PATH), static=True)
+        log(layout.plan(vehicle), rr.Arrows2D.from_fields(radii=[m / 3], colors=color,
+                                                          draw_order=layout.DRAW_PLAN), static=True)
+        log(layout.x_star(vehicle), rr.Points2D.from_fields(radii=[m * 0.8], colors=color,
+                                                            labels=[f"x* v{vehicle}"], draw_order=layout.DRAW_PLAN),
+            static=True)
+        log(layout.observations(vehicle), rr.Points2D.from_fields(radii=[m / 2], draw_order=layout.DRAW_OBSERVATIONS),
+            static=True)
+
     def log_position(self, vehicle: int, point) -> None:
-        self.stream.log(layout.position(vehicle), rr.Points2D(
-            [[float(point[0]), float(point[1])]], radii=[self.marker], colors=[layout.vehicle_color(vehicle)],
-            labels=[f"v{vehicle}"], draw_order=layout.DRAW_POSITION))
+        self.style(vehicle)
+        self.stream.log(layout.position(vehicle), rr.Points2D.from_fields(
+            positions=[[float(point[0]), float(point[1])]]))
 
     def log_path(self, vehicle: int, points) -> None:
-        self.stream.log(layout.path(vehicle), rr.LineStrips2D(
-            [np.asarray(points, float).reshape(-1, 2)], colors=[layout.vehicle_color(vehicle)],
-            radii=[self.marker / 4], draw_order=layout.DRAW_PATH))
+        self.style(vehicle)
+        self.stream.log(layout.path(vehicle), rr.LineStrips2D.from_fields(
+            strips=[np.asarray(points, float).reshape(-1, 2)]))
+
+    def flush_observations(self, vehicle: int | None = None) -> None:
+        """Send buffered samples as columns (one chunk per flush instead of three log calls per sample)."""
+        for v in [vehicle] if vehicle is not None else list(self._samples):
+            rows = self._samples.pop(v, None)
+            if not rows:
+                continue
+            self.style(v)
+            data = np.array(rows, float)  # t, step, x, y, value
+            indexes = [rr.TimeColumn(layout.MISSION_TIME, duration=data[:, 0]),
+                       rr.TimeColumn(layout.STEP, sequence=data[:, 1].astype(np.int64))]
+            points, values = data[:, 2:4], data[:, 4]
+            send = self.stream.send_columns
+            send(layout.observations(v), indexes, [
+                *rr.Points2D.columns(positions=points, colors=value_colors(values, *self.value_range)),
+                *rr.AnyValues.columns(value=values)])
+            send(layout.position(v), indexes, rr.Points2D.columns(positions=points))  # where it was at each sample
+            self.scalar_style(v, "signal")
+            send(layout.scalar(v, "signal"), indexes, rr.Scalars.columns(scalars=values))
 
     # --- the observer protocol ----------------------------------------------------------------
 
@@ -245,17 +308,16 @@ class RerunObserver(NullObserver):
         sampler = int(getattr(obs, "vehicle", robot) or robot)  # observations are filed under who took them
         if not self.wants(sampler):
             return
-        self.at(obs.t, sampler)
-        self.stream.log(layout.observations(sampler), rr.Points2D(
-            [[obs.x, obs.y]], radii=[self.marker / 2],
-            colors=value_colors([obs.value], *self.value_range), draw_order=layout.DRAW_OBSERVATIONS),
-            rr.AnyValues(value=float(obs.value)))
-        self.scalar(sampler, "signal", obs.value)
-        self.log_position(sampler, (obs.x, obs.y))  # where it was at obs.t
+        self._last_t = max(self._last_t, float(obs.t))
+        buffer = self._samples.setdefault(sampler, [])
+        buffer.append((float(obs.t), self.steps.get(sampler, 0), float(obs.x), float(obs.y), float(obs.value)))
+        if len(buffer) >= self.sample_batch:
+            self.flush_observations(sampler)
 
     def on_plan(self, robot: int, t: float, position: Any, plan: Any, leg: Any) -> None:
         if not self.wants(robot):
             return
+        self.flush_observations(robot)  # the samples of the leg just flown, in the step they were taken
         self.steps[robot] = self.decisions.get(robot, 0)
         self.decisions[robot] = self.steps[robot] + 1
         self.at(t, robot)
@@ -263,13 +325,9 @@ class RerunObserver(NullObserver):
         self.log_path(robot, self.paths[robot])
         self.log_position(robot, position)
         start, end = np.asarray(leg.start, float), np.asarray(leg.end, float)
-        self.stream.log(layout.plan(robot), rr.Arrows2D(
-            origins=[start], vectors=[end - start], colors=[layout.vehicle_color(robot)],
-            radii=[self.marker / 3], draw_order=layout.DRAW_PLAN))
+        self.stream.log(layout.plan(robot), rr.Arrows2D.from_fields(origins=[start], vectors=[end - start]))
         if plan.x_star is not None:
-            self.stream.log(layout.x_star(robot), rr.Points2D(
-                [plan.x_star], radii=[self.marker * 0.8], colors=[layout.vehicle_color(robot)], labels=[f"x* v{robot}"],
-                draw_order=layout.DRAW_PLAN))
+            self.stream.log(layout.x_star(robot), rr.Points2D.from_fields(positions=[plan.x_star]))
         if plan.first_decision:
             return
         for name, value in (("alpha", plan.alpha), ("omega", plan.omega), ("sigma", plan.sigma),
@@ -281,7 +339,10 @@ class RerunObserver(NullObserver):
             self.scalar(robot, name, value)
 
     def on_model(self, robot: int, t: float, X: Any, y: Any, hyper: Any) -> None:
-        """The robot's GP at a replan, from the data and hyperparameters it planned with."""
+        """The robot's GP at a replan, from the data and hyperparameters it planned with.
+
+        ``X``/``y`` are valid only during the call: the (down-sampled) copy is what is drawn, here
+        or, with ``background_models``, on the observer's worker thread."""
         if not self.wants(robot) or hyper is None or self.arena is None:
             return
         replan = self.replans.get(robot, 0)
@@ -291,24 +352,34 @@ class RerunObserver(NullObserver):
         X = np.asarray(X, float).reshape(-1, 2)
         y = np.asarray(y, float).ravel()
         finite = np.all(np.isfinite(X), axis=1) & np.isfinite(y)
-        X, y = downsample(X[finite], y[finite], self.n_max or len(y))
+        X, y = downsample(X[finite], y[finite], self.n_max or len(y))  # the planner's own N_max thinning
         if len(y) < 2:
             return
-        try:
-            gp = GaussianProcess(optimize=False, hyper=hyper).fit(X, y)
-        except (ValueError, np.linalg.LinAlgError) as exc:
-            self.event(t, f"v{robot}: GP image skipped ({exc})", vehicle=robot, kind="observer", level="WARN")
-            return
-        n = self.gp_grid
-        _, _, points = cell_centres(self.arena, n)
-        mean, std = gp.predict(points, return_std=True)
-        mean = mean.astype(np.float32).reshape(n, n)
-        std = std.astype(np.float32).reshape(n, n)
-        self.at(t, robot)
+        X, y = np.array(X), np.array(y)
         if robot not in self._image_frames:
             self._image_frames.add(robot)
             for entity in (layout.gp_mean(robot), layout.gp_std(robot)):
-                self.stream.log(entity, image_transform(self.arena, n), static=True)
+                self.stream.log(entity, image_transform(self.arena, self.gp_grid), static=True)
+        job = (robot, float(t), self.steps.get(robot, 0), X, y, hyper)
+        if self._worker is not None:
+            self._jobs.append(self._worker.submit(self.draw_model, *job))
+        else:
+            self.draw_model(*job)
+
+    def draw_model(self, robot: int, t: float, step: int, X: np.ndarray, y: np.ndarray, hyper: Any) -> None:
+        """Mean and std of the GP conditioned on (X, y) with ``hyper``, on the image grid, at (t, step)."""
+        try:
+            gp = GaussianProcess(optimize=False, hyper=hyper).fit(X, y)
+            n = self.gp_grid
+            mean, std = gp.predict(cell_centres(self.arena, n)[2], return_std=True)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            self.event(t, f"v{robot}: GP image skipped ({exc})", vehicle=robot, kind="observer", level="WARN")
+            return
+        mean = mean.astype(np.float32).reshape(n, n)
+        std = std.astype(np.float32).reshape(n, n)
+        # Times are per thread in Rerun: set both here, whichever thread this runs on.
+        self.stream.set_time(layout.MISSION_TIME, duration=t)
+        self.stream.set_time(layout.STEP, sequence=step)
         self.stream.log(layout.gp_mean(robot), rr.DepthImage(mean, meter=1.0, colormap="viridis",
                                                              depth_range=self.value_range, draw_order=layout.DRAW_GP))
         self.stream.log(layout.gp_std(robot), rr.DepthImage(std, meter=1.0, colormap="magma",
@@ -331,6 +402,7 @@ class RerunObserver(NullObserver):
                               f"({float(position[0]):.3f}, {float(position[1]):.3f})", vehicle=self.owner,
                            kind="found_heard", finder=robot)
             return
+        self.flush_observations(robot)
         self.at(t, robot)
         self.log_position(robot, position)
         self.event(t, f"FOUND: v{robot} within ε of the source at t={t:.2f} s, at "
@@ -358,6 +430,7 @@ class RerunObserver(NullObserver):
         def get(key, default=None):
             return result.get(key, default) if isinstance(result, dict) else getattr(result, key, default)
 
+        self.flush_observations()
         t_end = float(get("t_end", self._last_t))
         for summary in get("per_robot") or []:
             vehicle = summary.robot
@@ -386,7 +459,28 @@ class RerunObserver(NullObserver):
     def close(self) -> None:
         """Flush and write the file's footer; further events are ignored by Rerun."""
         if not self.closed:
+            if self._worker is not None:  # the last GP images first
+                for job in self._jobs:
+                    job.result()
+                self._worker.shutdown(wait=True)
+            self.flush_observations()
             self.closed = True
             self.stream.flush()
             self.stream.disconnect()
+            if self.compact:
+                self.compact_file()
+
+    def compact_file(self) -> None:
+        """Rewrite the closed file with its chunks compacted (the batcher flushes every 200 ms of
+        wall time, so a mission that replans every few seconds leaves ~one row per chunk, ~1.7 kB
+        of overhead each): about half the size, a few tens of ms. The original stays on failure."""
+        from .rrd_merge import merge_recordings  # merge builds on this module's helpers
+
+        scratch = self.path.with_name(self.path.name + ".compacting")
+        try:
+            merge_recordings([self.path], scratch, blueprint=self.blueprint)
+            os.replace(scratch, self.path)
+        except Exception as exc:  # a recording must never take a mission down
+            warnings.warn(f"{self.path}: left uncompacted ({type(exc).__name__}: {exc})", RuntimeWarning)
+            scratch.unlink(missing_ok=True)
 

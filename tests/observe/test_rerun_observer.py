@@ -202,3 +202,23 @@ def test_the_rerun_cli_verifies_the_file(fastsim_recording):
     done = subprocess.run([rerun, "rrd", "verify", str(fastsim_recording.rrd)], capture_output=True, text=True,
                           timeout=60)
     assert done.returncode == 0, done.stderr[-2000:]
+
+
+def test_two_recordings_in_one_process_and_background_gp_images(tmp_path, case1_config):
+    """Two observers side by side (their own streams): GP images drawn on a worker thread are the same."""
+    from swarm_mission.observe.fanout import FanOutObserver
+    from swarm_mission.sim.engine import simulate
+
+    inline = RerunObserver(tmp_path / "inline.rrd", recording_id="a", gp_grid=12, log_wall_time=False)
+    worker = RerunObserver(tmp_path / "worker.rrd", recording_id="b", gp_grid=12, log_wall_time=False,
+                           background_models=True)
+    simulate(case1_config, observer=FanOutObserver(inline, worker), mapping="none")
+    a, b = Recording(inline.path), Recording(worker.path)
+    assert (a.recording_id, b.recording_id) == ("a", "b")
+    for v in VEHICLES:
+        (ta, ia), (tb, ib) = images(a, layout.gp_mean(v)), images(b, layout.gp_mean(v))
+        np.testing.assert_array_equal(ta, tb)
+        np.testing.assert_array_equal(a.column(layout.gp_mean(v), "DepthImage:buffer").steps,
+                                      b.column(layout.gp_mean(v), "DepthImage:buffer").steps)
+        for x, y in zip(ia, ib):
+            np.testing.assert_allclose(x, y, atol=1e-6)
