@@ -146,6 +146,7 @@ class MissionAgent:
         started = time.perf_counter()
         self._events, self._plans, self._outbox = asyncio.Queue(), asyncio.Queue(), asyncio.Queue()
         self._stop = asyncio.Event()
+        self._connect_abort = asyncio.Event()
         if self._restore() == "ended":
             return self.summary
         a = self.agent_cfg
@@ -197,6 +198,8 @@ class MissionAgent:
         vehicle as it is. A second request ends at once."""
         if self._events is None:
             return
+        if not self.connected:
+            self._connect_abort.set()
         self._events.put_nowait(_StopRequest(second=self.stop_requested))
         self.stop_requested = True
 
@@ -393,6 +396,8 @@ class MissionAgent:
 
     async def _drive(self) -> None:
         await self._connect()
+        if not self._finished:
+            self._replay_ending()
         while not self._finished:
             event = await self._events.get()
             try:
@@ -403,7 +408,18 @@ class MissionAgent:
 
     async def _connect(self) -> None:
         a = self.agent_cfg
-        heartbeat = await self.link.wait_heartbeat(a.connect_timeout_s)
+        waiting = asyncio.ensure_future(self.link.wait_heartbeat(a.connect_timeout_s))
+        stopped = asyncio.ensure_future(self._connect_abort.wait())
+        try:  # a stop request must not wait for the connect timeout
+            await asyncio.wait({waiting, stopped}, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            stopped.cancel()
+            if not waiting.done():
+                waiting.cancel()
+        if not waiting.done() or waiting.cancelled():
+            self._finish(False, "stopped before the vehicle answered")
+            return
+        heartbeat = waiting.result()  # raises ConnectError when the vehicle never answered
         self.swarm.send_heartbeat()
         rates = {mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: a.position_rate_hz, mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 2.0,
                  mav.MAVLINK_MSG_ID_SYS_STATUS: 1.0}
@@ -420,6 +436,8 @@ class MissionAgent:
         self._event_log(f"connected: {mode}, {'armed' if armed else 'disarmed'}, "
                         f"{'airborne' if airborne else 'on the ground'}")
         self._feed(sm.HeartbeatSeen(mode, armed, airborne))
+
+    def _replay_ending(self) -> None:
         ending = self._replayed_ending
         if ending is not None and not self._finished:  # the mission was ending when we went down
             if ending.get("reason") == "T_max reached":

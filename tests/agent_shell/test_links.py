@@ -120,3 +120,24 @@ def test_agent_whose_arming_is_denied_fails_cleanly(make_stub):
     assert summary.reason == "arm rejected (MAV_RESULT_FAILED) 3 times"
     assert summary.commands["rejected"] == 3
     assert not stub.vehicle_state(1)["armed"]
+
+
+@pytest.mark.timeout(30)
+def test_stop_request_while_connecting_does_not_wait_for_the_timeout():
+    base = free_port_range(2)
+    config = case1(1, "agent.connect_timeout_s=20")
+    from swarm_mission.agent.shell import AgentSpec
+
+    agent = MissionAgent(AgentSpec(config, 1, f"udpout:127.0.0.1:{base}", f"udpout:127.0.0.1:{base + 1}"))
+
+    async def scenario():
+        loop = asyncio.get_running_loop()
+        loop.call_later(0.3, agent.request_stop)
+        started = loop.time()
+        summary = await agent.run()
+        return summary, loop.time() - started
+
+    summary, took = run_in_loop(scenario(), 15)
+    assert took < 3.0
+    assert not summary.success and summary.reason == "stopped before the vehicle answered"
+    assert summary.final_phase == "connecting"
