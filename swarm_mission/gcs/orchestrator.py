@@ -222,9 +222,10 @@ class Mission:
                 self._check_agents()
                 if on_tick is not None:
                     on_tick(self)
-                if self.procs.children[self.stub_name].returncode() is not None:
+                stub = self.procs.children[self.stub_name]
+                if stub.returncode() is not None:
                     self.ended_by = "the stub exited"
-                    self.notes.append(f"sitl-stub exited early: {self.procs.children[self.stub_name].tail()}")
+                    self.notes.append(f"sitl-stub exited early with status {stub.returncode()} (logs/{stub.log_path.name})")
                     return
                 if not self.procs.alive(self.agent_names()):
                     self.ended_by = "every agent finished"
