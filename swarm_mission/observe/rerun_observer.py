@@ -362,7 +362,7 @@ class RerunObserver(NullObserver):
                 self.stream.log(entity, image_transform(self.arena, self.gp_grid), static=True)
         job = (robot, float(t), self.steps.get(robot, 0), X, y, hyper)
         if self._worker is not None:
-            self._jobs.append(self._worker.submit(self.draw_model, *job))
+            self._jobs = [j for j in self._jobs if not j.done()] + [self._worker.submit(self.draw_model, *job)]
         else:
             self.draw_model(*job)
 
@@ -460,9 +460,10 @@ class RerunObserver(NullObserver):
         """Flush and write the file's footer; further events are ignored by Rerun."""
         if not self.closed:
             if self._worker is not None:  # the last GP images first
-                for job in self._jobs:
-                    job.result()
                 self._worker.shutdown(wait=True)
+                for job in self._jobs:
+                    if job.exception() is not None:  # reported, never raised: closing must finish
+                        warnings.warn(f"{self.path}: a GP image failed ({job.exception()!r})", RuntimeWarning)
             self.flush_observations()
             self.closed = True
             self.stream.flush()
