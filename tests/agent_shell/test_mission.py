@@ -93,7 +93,7 @@ def test_three_agents_fly_case1_to_found_and_land(make_stub, tmp_path):
     for s in summaries:
         assert not s.error, s.error
         assert s.final_phase == "done" and s.success, s.one_line()
-        assert s.found and s.found_by == summaries[0].found_by
+        assert s.found
         assert s.decisions >= 3 and s.observations_own > 10
         assert s.commands["rejected"] == 0 and s.commands["accepted"] >= 5
         assert s.planning["count"] - s.decisions in (0, 1)  # a plan may finish after the mission ended
@@ -102,9 +102,12 @@ def test_three_agents_fly_case1_to_found_and_land(make_stub, tmp_path):
         assert s.peer_samples_implausible > 0
         assert s.autopilot_link["bad_data"] > 0 and s.autopilot_link["other_systems"] > 0
         assert s.errors == 0
-    finder = summaries[0].found_by
-    t_found = next(s.t_found for s in summaries if s.sysid == finder)
-    assert 0 < t_found < config.mission.t_max
+    # Two vehicles may detect the source before either hears the other's FOUND: both are finders.
+    finders = {s.sysid for s in summaries if s.found_by == s.sysid}
+    assert finders and all(s.found_by in finders for s in summaries)
+    for s in summaries:
+        if s.sysid in finders:
+            assert 0 < s.t_found < config.mission.t_max
     for sysid in (1, 2, 3):
         v = stub.vehicle_state(sysid)
         assert v["landed"] and not v["armed"], v
