@@ -16,10 +16,7 @@ import sys
 from swarm_mission.config import ConfigError
 
 from . import commands
-
-
-class UserError(Exception):
-    """A problem the user can fix (unreachable vehicle, bad argument): printed as one line."""
+from .errors import UserError  # noqa: F401  (re-exported: commands raise it)
 
 
 def build_parser() -> argparse.ArgumentParser:

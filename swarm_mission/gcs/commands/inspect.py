@@ -23,7 +23,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from swarm_mission.gcs.cli import UserError
+    from swarm_mission.gcs.errors import UserError
     from swarm_mission.observe.rrd_reader import Recording, mission_report, recording_files
 
     try:

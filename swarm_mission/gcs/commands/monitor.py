@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.live import Live
 
-    from swarm_mission.gcs.cli import UserError
+    from swarm_mission.gcs.errors import UserError
     from swarm_mission.gcs.display import fleet_table
     from swarm_mission.gcs.groundlink import Fleet, FleetWatcher, GroundLink
 

@@ -29,7 +29,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from swarm_mission.gcs.cli import UserError
+    from swarm_mission.gcs.errors import UserError
     from swarm_mission.gcs.commanding import command_all, discover
     from swarm_mission.gcs.groundlink import Fleet, GroundLink, mav
 

@@ -36,7 +36,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from swarm_mission.gcs.cli import UserError
+    from swarm_mission.gcs.errors import UserError
     from swarm_mission.gcs.orchestrator import Mission, MissionError, SimRequest
 
     if args.vehicles is not None and not 1 <= args.vehicles <= 250:
