@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 from swarm_mission.config import MissionConfig
 
@@ -41,23 +41,11 @@ class PlannerParams:
 
 
 def params_from_config(config: MissionConfig, variant: str | None = None) -> PlannerParams:
+    """The planner's parameters from a mission: motion and timing from ``[mission]``, the
+    arena from ``[world]``, and every ``[planner]`` key the planner shares by name."""
     m, p = config.mission, config.planner
-    return PlannerParams(
-        arena=config.world.arena,
-        speed=m.speed,
-        horizon=m.horizon,
-        t_max=m.t_max,
-        sensor_rate=m.sensor_rate,
-        lipschitz=p.lipschitz,
-        max_signal=p.max_signal,
-        beta=p.beta,
-        n_max=p.n_max,
-        variant=variant or p.variant,
-        first_fan_deg=m.first_fan_deg,
-        optimizer_starts=p.optimizer_starts,
-        optimizer_candidates=p.optimizer_candidates,
-        sigma_grid=p.sigma_grid,
-        hyper_maxiter=p.hyper_maxiter,
-        hyper_fit_points=p.hyper_fit_points,
-        pending_merge=p.pending_merge,
-    )
+    shared = {f.name for f in fields(PlannerParams)} & {f.name for f in fields(p)}
+    values = {name: getattr(p, name) for name in shared}
+    values["variant"] = variant or p.variant
+    return PlannerParams(arena=config.world.arena, speed=m.speed, horizon=m.horizon, t_max=m.t_max,
+                         sensor_rate=m.sensor_rate, first_fan_deg=m.first_fan_deg, **values)
