@@ -19,6 +19,7 @@ def register(subparsers) -> None:
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
     parser.add_argument("--events", type=int, default=40, metavar="N",
                         help="show at most the last N events in the table (default 40; --json has all)")
+    parser.add_argument("--png", metavar="OUT", help="also draw the mission (field, paths, samples, source) to OUT")
     parser.set_defaults(func=run)
 
 
@@ -32,6 +33,10 @@ def run(args: argparse.Namespace) -> int:
     except (FileNotFoundError, ValueError) as exc:
         raise UserError(str(exc)) from None
     data = report.to_dict()
+    if args.png:
+        from swarm_mission.observe.snapshot import render_mission
+
+        print(f"wrote {render_mission(files, args.png)}", file=sys.stderr)
     summary = Path(args.path) / "summary.json"
     if summary.is_file():
         data["summary"] = json.loads(summary.read_text())

@@ -1,0 +1,82 @@
+"""A still picture of a recorded mission, drawn from the ``.rrd`` alone (matplotlib, headless).
+
+The true field (when the recording has it), every vehicle's flown path and samples, the
+source and the finder — what the Rerun viewer's arena view shows at the end of the mission,
+for places without a viewer (a README, a report, CI artefacts).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .rrd_reader import Recording, depth_image
+
+
+def _static_image(recording: Recording, entity: str):
+    buffer = recording.static(entity, "DepthImage:buffer")
+    fmt = recording.static(entity, "DepthImage:format")
+    if buffer is None or fmt is None:
+        return None
+    shape = (int(fmt[0]["height"]), int(fmt[0]["width"]))
+    image = depth_image(buffer).reshape(shape)
+    origin = (recording.static(entity, "Transform3D:translation") or [[0.0, 0.0, 0.0]])[0]
+    scale = (recording.static(entity, "Transform3D:scale") or [[1.0, 1.0, 1.0]])[0]
+    extent = (origin[0], origin[0] + scale[0] * shape[1], origin[1], origin[1] + scale[1] * shape[0])
+    return image, extent
+
+
+def render_mission(paths, out: str | Path, title: str | None = None) -> Path:
+    """Draw the recording(s) ``paths`` to the PNG ``out``; returns its path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    recording = Recording(paths)
+    fig, ax = plt.subplots(figsize=(6.4, 6.0))
+    field = _static_image(recording, "world/truth/field")
+    if field is not None:
+        image, extent = field
+        shown = ax.imshow(image, origin="lower", extent=extent, cmap="viridis", alpha=0.85)
+        fig.colorbar(shown, ax=ax, fraction=0.046, pad=0.04, label="true signal")
+    centers = recording.static("world/arena", "Boxes2D:centers")
+    halves = recording.static("world/arena", "Boxes2D:half_sizes")
+    if centers and halves:
+        (cx, cy), (hx, hy) = centers[0], halves[0]
+        ax.plot([cx - hx, cx + hx, cx + hx, cx - hx, cx - hx], [cy - hy, cy - hy, cy + hy, cy + hy, cy - hy],
+                color="black", lw=1)
+        ax.set_xlim(cx - hx * 1.03, cx + hx * 1.03)
+        ax.set_ylim(cy - hy * 1.03, cy + hy * 1.03)
+    for vehicle in recording.vehicles():
+        strips = recording.column(f"world/vehicles/{vehicle}/path", "LineStrips2D:strips")
+        if len(strips) and strips.values[-1]:
+            path = np.asarray(strips.values[-1][0], dtype=float)
+            (line,) = ax.plot(path[:, 0], path[:, 1], lw=1.4, label=f"vehicle {vehicle}")
+            ax.plot(path[-1, 0], path[-1, 1], "o", ms=4, color=line.get_color())
+        samples = recording.column(f"world/vehicles/{vehicle}/observations", "Points2D:positions")
+        points = [p for row in samples.values for p in row]
+        if points:
+            pts = np.asarray(points, dtype=float)
+            ax.scatter(pts[:, 0], pts[:, 1], s=3, color="white", edgecolors="none", alpha=0.7)
+    source = recording.static("world/truth/source", "Points2D:positions")
+    if source:
+        ax.plot(source[0][0], source[0][1], "x", color="red", ms=10, mew=2, label="source")
+    result = recording.property("result") if recording.has("__properties/result") else {}
+    if title is None:
+        mission = recording.property("mission") if recording.has("__properties/mission") else {}
+        found = result.get("found")
+        title = f"{mission.get('config', '')} {mission.get('variant', '')}: " + (
+            f"found by vehicle {result.get('finder')} at t = {result.get('t_found', 0):.1f} s"
+            if found else "source not found")
+    ax.set_title(title)
+    ax.set_xlabel("x east (m)")
+    ax.set_ylabel("y north (m)")
+    ax.set_aspect("equal")
+    ax.legend(loc="lower right", fontsize=7)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return out
