@@ -10,7 +10,8 @@ Records (``k`` is the kind):
 - ``start``: ``ms`` — the mission start on the autopilot clock (time_boot_ms, unwrapped)
 - ``obs``: ``x y v t veh seq`` — an observation (own or a peer's)
 - ``peer``: ``veh ls wp ts rx`` — a peer's plan (leg start, waypoint, its stamp, our receive time)
-- ``plan``: ``n wp ls t batch`` — our decision number n, its waypoint and leg start, mission time, batch id
+- ``plan``: ``n wp ls t batch peers`` — our decision number n, its waypoint and leg start, mission time,
+  batch id, the peers whose plans the decision took into account (their sysids)
 - ``sent``: ``batch seq`` — our own samples up to ``seq`` went out in ``batch``
 - ``ending``: ``reason by pos`` — the mission is ending (found by ``by``, T_max, ...)
 - ``end``: ``success reason phase`` — the agent finished

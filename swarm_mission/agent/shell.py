@@ -118,6 +118,7 @@ class MissionAgent:
         self.takeoff_deadline_ms: int | None = None
         self.takeoff_rel_alt: float | None = None
         self.last_plan = None
+        self.last_plan_peers: list[int] = []  # the peers whose plans the last plan took into account
         self.last_mode: str | None = None
         self.last_armed: bool | None = None
         self.connected = False  # HeartbeatSeen fed
@@ -609,7 +610,8 @@ class MissionAgent:
         decision = self.decisions
         self.decisions += 1
         self._broadcast_own(leg_start, fenced.point, plan_record=dict(n=decision, wp=list(fenced.point),
-                                                                      ls=list(leg_start), t=t))
+                                                                      ls=list(leg_start), t=t,
+                                                                      peers=list(self.last_plan_peers)))
         if self.journal is not None:
             self.journal.sync()
         speed = self.config.mission.speed
@@ -674,6 +676,7 @@ class MissionAgent:
                 self._observe("on_model", self.sysid, t, X, y, plan.hyper)
             self.warm_start = plan.hyper
             self.last_plan = plan
+            self.last_plan_peers = sorted(p.vehicle for p in peer_plans)
             self._post(sm.PlanReady(plan.waypoint, request.request_id))
 
     # ===================================================================== periodic tasks
@@ -711,10 +714,11 @@ class MissionAgent:
         timeout = self.agent_cfg.link_timeout_s
         while True:
             await asyncio.sleep(min(0.25, timeout / 4))
-            if self.connected and not self.link_lost and loop.time() - self.link.heartbeat_wall > timeout:
+            silent = loop.time() - self.link.heartbeat_wall
+            if self.connected and not self.link_lost and silent > timeout:
                 self.link_lost = True
                 self.summary.link_losses += 1
-                self._event_log(f"autopilot silent for {timeout:g} s: link lost")
+                self._event_log(f"autopilot silent for {silent:.2f} s (timeout {timeout:g} s): link lost")
                 self._post(sm.LinkLost())
 
     # ===================================================================== reporting
