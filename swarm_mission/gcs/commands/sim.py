@@ -59,7 +59,9 @@ def run(args: argparse.Namespace) -> int:
     _report(summary, mission)
     if summary["interrupted"]:
         return 130
-    return 1 if summary["crashed_agents"] or summary["ended_by"] == "the stub exited" else 0
+    # docs/cli.md: 1 when the outcome is a failure, an agent that crashed or ended unsuccessfully
+    failed = [v["sysid"] for v in summary["per_vehicle"] if v.get("success") is False]
+    return 1 if summary["crashed_agents"] or failed or summary["ended_by"] == "the stub exited" else 0
 
 
 def _run_live(mission) -> dict:
@@ -119,7 +121,8 @@ def _report(s: dict, mission) -> None:
           f"real-time factor {rtf}; ended: {s['ended_by']}")
     for v in s["per_vehicle"]:
         crash = " CRASHED" if v["crashed"] else ""
-        print(f"  vehicle {v['sysid']}: {v['final_state']}{crash} (exit {v['exit_code']}); "
+        why = f": {v['reason']}" if v.get("success") is False and v.get("reason") else ""
+        print(f"  vehicle {v['sysid']}: {v['final_state']}{crash} (exit {v['exit_code']}){why}; "
               f"{v['decisions']} decisions, {v['observations']} observations, "
               f"tunnel {v['tunnel_frames_sent']}/{v['tunnel_frames_received']}/{v['tunnel_frames_dropped']} "
               f"sent/received/dropped, {v['commands_rejected']} commands rejected")
