@@ -98,6 +98,7 @@ class SimVehicle:
         self.swarm_parser = FrameParser()
         self.next_heartbeat = t0
         self.next_sensor = t0
+        self.detector_inside = False  # the source detector's state at the last physics step
         self.killed = False
         self.radio_rx_dropped = 0
 
@@ -367,6 +368,7 @@ class Stub:
             self._flush_outbox(sv, t)
             if sv.vehicle.dead:
                 continue
+            self._detect_entry(sv)
             if t >= sv.next_heartbeat:
                 sv.next_heartbeat = max(sv.next_heartbeat + 1.0, t - 0.5)
                 self._send_both(sv, lambda enc: telemetry.heartbeat(sv, enc, t))
@@ -391,6 +393,23 @@ class Stub:
         sitl = self.config.sitl
         self._send_both(sv, lambda enc: named_value_float(enc, t, sitl.signal_name, value))
         self._send_both(sv, lambda enc: named_value_int(enc, t, sitl.detector_name, detected))
+
+    def _detect_entry(self, sv) -> None:
+        """The source detector watches the true position continuously, like the fast simulator's ε
+        test along a leg: at every physics step the path flown since the last one (the vehicle's
+        sub-step trace) is tested against the ε-disk, and an entry is reported at once as
+        SRC_DET = 1 stamped with the instant of entry. While inside, ``_sense`` keeps reporting 1 at
+        the sensor rate. (At 0.1 m/s and 1 Hz the disk's 10 cm diameter can be crossed between two
+        sensor ticks: a detector polled only at the sensor rate missed such passes.)"""
+        v = sv.vehicle
+        world = self.config.world
+        entered = None
+        if not sv.detector_inside:
+            entered = _entry_time(v.trace, world.source, world.detection_radius)
+        sv.detector_inside = self.field.within_detection((v.pos[0], v.pos[1]))
+        if entered is not None:
+            name = self.config.sitl.detector_name
+            self._send_both(sv, lambda enc: named_value_int(enc, entered, name, 1))
 
     def _flush_outbox(self, sv, t: float) -> None:
         box = sv.vehicle.outbox
@@ -505,6 +524,30 @@ class Stub:
                 sv.ground.rx += 1
                 self.handler.handle(sv, sv.ground, msg)
                 self._flush_outbox(sv, self._t)
+
+
+def _entry_time(trace, centre, radius: float) -> float | None:
+    """The first instant the piecewise-linear path ``trace`` ((t, x, y), ...) is within ``radius`` of
+    ``centre`` (horizontal), or None."""
+    cx, cy = float(centre[0]), float(centre[1])
+    r2 = float(radius) ** 2
+    t0, x0, y0 = trace[0]
+    if (x0 - cx) ** 2 + (y0 - cy) ** 2 <= r2:
+        return t0
+    for t1, x1, y1 in trace[1:]:
+        dx, dy = x1 - x0, y1 - y0
+        fx, fy = x0 - cx, y0 - cy
+        a = dx * dx + dy * dy
+        if a > 0.0:
+            b = 2.0 * (fx * dx + fy * dy)
+            c = fx * fx + fy * fy - r2
+            disc = b * b - 4.0 * a * c
+            if disc >= 0.0:
+                s = (-b - math.sqrt(disc)) / (2.0 * a)  # the first crossing of the circle
+                if 0.0 <= s <= 1.0:
+                    return t0 + s * (t1 - t0)
+        t0, x0, y0 = t1, x1, y1
+    return None
 
 
 __all__ = ["Endpoint", "Stub", "homes_for", "mav"]

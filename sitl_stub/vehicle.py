@@ -64,7 +64,7 @@ def default_params(sysid: int, sitl) -> dict[str, list]:
         "ARMING_CHECK": [1.0, _I32], "DISARM_DELAY": [float(round(sitl.disarm_delay_s)), _I8],
         "WPNAV_SPEED": [sitl.max_speed * 100.0, _F], "WPNAV_SPEED_UP": [sitl.max_climb * 100.0, _F],
         "WPNAV_SPEED_DN": [min(150.0, sitl.max_climb * 100.0), _F], "WPNAV_ACCEL": [sitl.max_accel * 100.0, _F],
-        "WPNAV_RADIUS": [200.0, _F], "WP_YAW_BEHAVIOR": [2.0, _I8],
+        "WPNAV_RADIUS": [200.0, _F], "WPNAV_JERK": [1.0, _F], "WP_YAW_BEHAVIOR": [2.0, _I8],
         "RTL_ALT": [round(sitl.rtl_alt_m * 100.0), _I32], "RTL_ALT_FINAL": [0.0, _I16],
         "RTL_CLIMB_MIN": [0.0, _I16], "RTL_SPEED": [0.0, _I16], "RTL_LOIT_TIME": [5000.0, _I32],
         "RTL_CONE_SLOPE": [3.0, _F],
@@ -110,6 +110,7 @@ class Vehicle:
         # battery
         self.consumed_mah = 0.0
         self.current_a = 0.0
+        self.trace: list[tuple[float, float, float]] = [(t0, self.pos[0], self.pos[1])]
 
     # ------------------------------------------------------------------ params
     def p(self, name: str) -> float:
@@ -407,11 +408,14 @@ class Vehicle:
 
     # ---------------------------------------------------------------- physics
     def step(self, t: float, max_dt: float = 0.1) -> None:
-        """Advance the simulation to sim time ``t``."""
+        """Advance the simulation to sim time ``t``. ``trace`` holds (t, x, y) of the start and of every
+        sub-step's end, so a sensor can test the path flown in between (the source detector)."""
+        self.trace = [(self.t, self.pos[0], self.pos[1])]
         while self.t < t - 1e-12:
             dt = min(max_dt, t - self.t)
             self._step(dt)
             self.t += dt
+            self.trace.append((self.t, self.pos[0], self.pos[1]))
 
     def _limits(self) -> tuple[float, float, float, float]:
         v_h = self.p("WPNAV_SPEED") / 100.0
@@ -424,6 +428,9 @@ class Vehicle:
         v_dn = self.p("WPNAV_SPEED_DN") / 100.0
         accel = max(self.p("WPNAV_ACCEL") / 100.0, 0.05)
         return max(v_h, 0.01), max(v_up, 0.05), max(v_dn, 0.05), accel
+
+    def _jerk(self) -> float:
+        return max(self.p("WPNAV_JERK"), 0.1)
 
     def _step(self, dt: float) -> None:
         now = self.t + dt
@@ -539,7 +546,10 @@ class Vehicle:
         ex, ey, ez = target[0] - self.pos[0], target[1] - self.pos[1], target[2] - self.pos[2]
         dist = math.hypot(ex, ey)
         if dist > 1e-9:
-            s = min(_sqrt_controller(dist, accel), v_h, dist / dt)
+            if any(vel_ff[:2]):  # a moving target: the position controller on the tracking error
+                s = min(_sqrt_controller(dist, accel), v_h, dist / dt)
+            else:  # a fixed destination: wpnav's trajectory, braking only as late as accel and jerk allow
+                s = min(_stopping_speed(dist, accel, self._jerk()), v_h, dist / dt)
             vx, vy = ex / dist * s + vel_ff[0], ey / dist * s + vel_ff[1]
         else:
             vx, vy = vel_ff[0], vel_ff[1]
@@ -592,6 +602,22 @@ class Vehicle:
 
     def battery_voltage(self) -> float:
         return 4 * (3.5 + 0.7 * self.battery_remaining()) - 0.01 * self.current_a  # 4S LiPo
+
+
+def _stopping_speed(distance: float, accel: float, jerk: float) -> float:
+    """The highest speed from which a jerk- and acceleration-limited stop (ArduCopter's S-curve
+    braking: deceleration ramped at ``jerk`` up to ``accel`` and back) ends within ``distance``.
+
+    Unsaturated (v <= a²/j): the stop takes 2·sqrt(v/j) over v^1.5/sqrt(j), so v = (j·d²)^(1/3);
+    saturated: d = v²/(2a) + v·a/(2j). Flying at ``min(V, this)`` toward a fixed point brakes as late as
+    the limits allow (the old pure sqrt controller with P = 1 started slowing 2.5 m out at V = 5 m/s and
+    crept the last centimetres exponentially: a 0.5 m leg at 0.1 m/s took 5.4 s instead of ~5.0 s)."""
+    if distance <= 0.0:
+        return 0.0
+    if distance <= accel ** 3 / jerk ** 2:
+        return (jerk * distance * distance) ** (1.0 / 3.0)
+    b = accel * accel / jerk
+    return 0.5 * (-b + math.sqrt(b * b + 8.0 * accel * distance))
 
 
 def _sqrt_controller(error: float, accel: float, k: float = 1.0) -> float:

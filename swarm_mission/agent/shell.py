@@ -101,7 +101,9 @@ class MissionAgent:
         self.tracker = VehicleTracker(spec.sysid, self.frame, KalmanSettings.from_agent_config(cfg.agent))
         self.obs = ObservationLog(spec.sysid)
         self.peers = PeerTable(spec.sysid, cfg.agent.peer_timeout_s)
-        self.rng = np.random.default_rng([cfg.mission.seed, spec.sysid])
+        # the fast simulator's planner stream for this robot (SeedSequence(seed).spawn(3)[0].spawn(n)[i]):
+        # the same seed gives the same multi-start draws in both simulators
+        self.rng = np.random.default_rng(np.random.SeedSequence(cfg.mission.seed, spawn_key=(0, self.robot_index - 1)))
         self.max_abs_value = PLAUSIBLE_SIGNAL_FACTOR * cfg.planner.max_signal
         self.acceptance_m = cfg.agent.acceptance_radius_m or 0.05 * cfg.mission.speed * cfg.mission.horizon
         self.summary = AgentSummary(sysid=spec.sysid)
@@ -479,8 +481,10 @@ class MissionAgent:
         elif isinstance(action, sm.SendWaypoint):
             self._send_waypoint(action.waypoint, action.altitude_m)
         elif isinstance(action, sm.BroadcastFound):
-            self._outbox.put_nowait(tunnel.FoundReport(self.sysid, self._next_batch(), self.tracker.mission_time(),
-                                                       action.position))
+            # stamped with the detection's own instant (the detector's time_boot_ms), not the latest fix
+            stamp = self.summary.t_found if self.detected and self.summary.t_found is not None \
+                else self.tracker.mission_time()
+            self._outbox.put_nowait(tunnel.FoundReport(self.sysid, self._next_batch(), stamp, action.position))
         elif isinstance(action, sm.ReturnToLaunch):
             self._command(C.RTL, self.link.command_long(mav.MAV_CMD_NAV_RETURN_TO_LAUNCH),
                           lambda: self.last_mode in ("RTL", "LAND"))
@@ -603,7 +607,12 @@ class MissionAgent:
         leg_start = self.tracker.position() or fenced.point
         self.target = (fenced.x, fenced.y, fenced.alt)
         now_ms = self.tracker.clock.now_ms or 0
-        self.progress = TargetProgress(fenced.point, now_ms, self.acceptance_m, int(a.waypoint_resend_s * 1000))
+        # a leg lasts at least one sensor period, as in the fast simulator (make_leg's min_duration): a
+        # waypoint within the acceptance radius (the planner staying put, a clamp at the fence) is held
+        # for a sample instead of being "reached" at the next fix and re-planned at the telemetry rate
+        min_leg_ms = int(round(1000.0 / self.config.mission.sensor_rate)) if self.config.mission.sensor_rate > 0 else 0
+        self.progress = TargetProgress(fenced.point, now_ms, self.acceptance_m, int(a.waypoint_resend_s * 1000),
+                                       min_leg_ms=min_leg_ms)
         self._send_target()
         self.summary.waypoints += 1
         t = self.tracker.mission_time()

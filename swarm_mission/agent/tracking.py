@@ -157,6 +157,7 @@ class TargetProgress:
     best_ms: int = 0
     arrived: bool = False
     resends: int = 0
+    min_leg_ms: int = 0  # not "arrived" before this long after sent_ms (a leg lasts at least one sensor period)
 
     def __post_init__(self):
         self.best_ms = self.sent_ms
@@ -167,6 +168,8 @@ class TargetProgress:
             return ""
         d = math.dist(position, self.target)
         if d <= self.acceptance_m:
+            if now_ms - self.sent_ms < self.min_leg_ms:
+                return ""  # there already, but the leg is not over: hold for a sample
             self.arrived = True
             return "arrived"
         if d < self.best - max(0.2 * self.acceptance_m, 1e-3):

@@ -28,6 +28,16 @@ def test_arrival_within_acceptance_radius_and_resend_without_progress():
     assert p.resends == 1
 
 
+def test_target_progress_holds_a_short_leg_for_its_minimum_duration():
+    # a waypoint already within the acceptance radius is not "reached" before one sensor period
+    # (the fast simulator's min_duration): no re-planning at the telemetry rate
+    p = TargetProgress((1.0, 0.0), sent_ms=10_000, acceptance_m=0.05, resend_after_ms=3000, min_leg_ms=1000)
+    assert p.update((0.99, 0.0), 10_100) == ""
+    assert p.update((0.99, 0.0), 10_900) == ""
+    assert p.update((0.99, 0.0), 11_000) == "arrived"
+    assert p.resends == 0
+
+
 def test_tracker_mission_time_home_altitude_and_targets():
     frame = arena_frame(-35.363261, 149.165230, 584.0)
     tr = VehicleTracker(1, frame, KalmanSettings())

@@ -53,6 +53,35 @@ def test_goto_respects_limits_and_arrives(x, y, z, dt):
     assert math.dist(v.pos, (x, y, z)) < 0.01
 
 
+def test_short_leg_at_low_speed_brakes_late_and_stops_on_the_point():
+    # Case 1's legs: 0.5 m at 0.1 m/s with WPNAV_ACCEL 2.5 m/s² and WPNAV_JERK 1 m/s³. The leg takes
+    # about L/V (the old P = 1 controller crept the last 10 cm exponentially: 5.4 s to within 2.5 cm)
+    v = V.Vehicle(1, (0.0, 0.0), FRAME, SitlSection(max_speed=0.1))
+    assert v.set_mode(V.GUIDED, 0.0) and v.arm(False, 0.0) == mav.MAV_RESULT_ACCEPTED
+    assert v.takeoff(1.0, True, 0.0) == mav.MAV_RESULT_ACCEPTED
+    v.step(10.0, 0.02)
+    t0 = v.t
+    v._guided_goto([0.5, 0.0, 1.0], t0)
+    reached = None
+    while v.t < t0 + 7.0:
+        v.step(v.t + 0.05, 0.05)
+        if reached is None and math.dist(v.pos[:2], (0.5, 0.0)) <= 0.025:
+            reached = v.t - t0
+        assert v.pos[0] <= 0.5 + 1e-9  # no overshoot
+    assert 4.75 <= reached <= 4.95
+    assert math.dist(v.pos[:2], (0.5, 0.0)) < 1e-3 and math.hypot(*v.vel[:2]) < 1e-6
+
+
+def test_stopping_speed_is_continuous_and_within_the_limits():
+    a, j = 2.5, 1.0
+    knee = a ** 3 / j ** 2
+    assert V._stopping_speed(knee * (1 - 1e-9), a, j) == pytest.approx(V._stopping_speed(knee * (1 + 1e-9), a, j), rel=1e-6)
+    for d in (1e-4, 0.01, 0.1, 1.0, 10.0, 100.0):
+        s = V._stopping_speed(d, a, j)
+        assert s > 0 and s <= math.sqrt(2 * a * d) + 1e-12  # never beyond a pure accel-limited stop
+    assert V._stopping_speed(0.0, a, j) == 0.0
+
+
 def test_arming_and_takeoff_rules():
     v = V.Vehicle(1, (0, 0), FRAME, SITL)
     assert v.takeoff(5, True, 0) == mav.MAV_RESULT_FAILED  # disarmed
