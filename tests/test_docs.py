@@ -1,0 +1,40 @@
+"""docs/config.md documents every key of every config section (the docs stay true to the code)."""
+
+import dataclasses
+import re
+from pathlib import Path
+
+import pytest
+
+from swarm_mission.config.schema import (FaultSpec, GeoSection, MissionConfig, MissionSection, Peak, PlannerSection,
+                                         RadioSection, WorldConfig)
+
+DOC = (Path(__file__).resolve().parents[1] / "docs" / "config.md").read_text()
+NESTED = {"world.peaks": Peak}
+
+
+def section_text(name: str) -> str:
+    """The part of config.md under the heading that names ``[name]`` or ``[[name]]``."""
+    match = re.search(r"^## `\[{1,2}" + re.escape(name) + r"\]{1,2}`.*?(?=^## |\Z)", DOC, re.S | re.M)
+    assert match, f"docs/config.md has no section for [{name}]"
+    return match.group(0)
+
+
+SECTIONS = [(f.name, f.type) for f in dataclasses.fields(MissionConfig) if f.name not in ("name", "source_path")]
+
+
+@pytest.mark.parametrize("name", [n for n, _ in SECTIONS])
+def test_every_key_is_documented_in_its_section(name):
+    hints = {f.name: f for f in dataclasses.fields(MissionConfig)}
+    cls = {"world": WorldConfig, "mission": MissionSection, "planner": PlannerSection, "radio": RadioSection,
+           "geo": GeoSection, "faults": FaultSpec}.get(name)
+    if cls is None:
+        cls = hints[name].default_factory().__class__
+    text = section_text(name)
+    missing = [f.name for f in dataclasses.fields(cls) if f"`{f.name}`" not in text]
+    assert missing == [], f"[{name}] keys missing from docs/config.md: {missing}"
+
+
+def test_peak_keys_are_documented():
+    text = section_text("world")
+    assert all(f"`{f.name}`" in text for f in dataclasses.fields(Peak))
