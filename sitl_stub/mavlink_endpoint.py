@@ -7,6 +7,10 @@
   never carries half a frame into the next datagram.
 - ``Channel``: one vehicle's view of one link (its autopilot link or the ground endpoint):
   where to send, its message intervals (SET_MESSAGE_INTERVAL / REQUEST_DATA_STREAM) and counters.
+  With ``enable_signing`` (``security.sign_autopilot_link``, docs/security.md) the channel signs
+  what it sends and ``admit`` judges each inbound frame with a ``SignatureVerifier``, like
+  ArduPilot with a signing key: unsigned or badly signed frames are ignored (and counted), except
+  an unsigned RADIO_STATUS (from a telemetry radio, which cannot sign).
 """
 
 from __future__ import annotations
@@ -15,6 +19,9 @@ import math
 import socket
 
 from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from swarm_mission.protocol.signing import (ACCEPTING, SignatureVerifier, advance_timestamp, configure_codec,
+                                            counters_dict, frame_is_signed)
 
 
 class _Sink:
@@ -35,7 +42,13 @@ class Encoder:
     def __getattr__(self, name):  # xxx_encode helpers of the codec
         return getattr(self.mav, name)
 
-    def pack(self, msg) -> bytes:
+    def enable_signing(self, key: bytes, link_id: int, timestamp: int) -> None:
+        configure_codec(self.mav, key, link_id, timestamp)
+
+    def pack(self, msg, timestamp: int = 0) -> bytes:
+        """The frame of ``msg``; signed (when signing) with a time stamp at least ``timestamp``."""
+        if self.mav.signing.sign_outgoing and timestamp:
+            advance_timestamp(self.mav, timestamp)
         self.mav.send(msg)
         return self._sink.data
 
@@ -112,10 +125,28 @@ class Channel:
         self.default_streams = tuple(streamed)
         self.tx = 0
         self.rx = 0
+        self.verifier: SignatureVerifier | None = None
         if default_hz > 0:
             for msgid in streamed:
                 self.intervals[msgid] = 1.0 / default_hz
                 self.next_due[msgid] = 0.0
+
+    def enable_signing(self, key: bytes, link_id: int, accept_unsigned: bool, timestamp: int) -> None:
+        """Sign this channel's frames (as ``link_id``) and verify what arrives on it."""
+        self.enc.enable_signing(key, link_id, timestamp)
+        self.verifier = SignatureVerifier(key, accept_unsigned=accept_unsigned)
+
+    def admit(self, msg, now_stamp: int) -> bool:
+        """May ``msg`` be acted on? Always without signing; else its raw frame must verify."""
+        if self.verifier is None:
+            return True
+        frame = msg.get_msgbuf()
+        if msg.get_msgId() == mav.MAVLINK_MSG_ID_RADIO_STATUS and not frame_is_signed(frame):
+            return True  # ArduPilot takes an unsigned RADIO_STATUS: the radio cannot sign
+        return self.verifier.check(frame, now_stamp) in ACCEPTING
+
+    def signing_summary(self) -> dict | None:
+        return None if self.verifier is None else counters_dict(self.verifier.counters)
 
     def set_interval(self, msgid: int, interval_s: float | None, now: float) -> None:
         """interval None or <= 0: stop; else send every ``interval_s`` sim seconds from now."""

@@ -10,6 +10,14 @@ Sockets (all UDP on ``host``, default 127.0.0.1; see docs/sitl.md):
   ``ground_url`` (and to any address that has sent to it) and takes commands from anywhere.
 
 The loop (``_serve``) is the only code that reads the wall clock; everything else runs on sim time.
+(MAVLink signing time stamps, when ``security.sign_autopilot_link`` is set, are wall-clock by the
+spec: ``_signing_now`` reads it for them, and for nothing else.)
+
+Signing (docs/security.md): with ``security.sign_autopilot_link`` every vehicle signs its
+autopilot link (link id 0) and drops unsigned or wrongly signed frames there, and — unless
+``security.sign_ground_link = false`` — on its ground channel too (link id 1), like ArduPilot with
+a key set. A dropped frame has no effect at all: it does not even teach the autopilot port where
+to answer. The swarm radio is a medium: it forwards frames byte for byte and never verifies.
 """
 
 from __future__ import annotations
@@ -26,6 +34,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from swarm_mission.config import MissionConfig
 from swarm_mission.geo import arena_frame
+from swarm_mission.protocol.signing import AUTOPILOT_LINK_ID, signing_timestamp
 
 from . import telemetry
 from .clock import SimClock
@@ -39,6 +48,7 @@ from .world import SignalField
 
 log = logging.getLogger("sitl_stub")
 MAX_GROUND_PEERS = 8
+GROUND_LINK_ID = 1  # signing link id of each vehicle's ground channel (the autopilot link is 0)
 
 
 @dataclass(frozen=True)
@@ -138,6 +148,10 @@ class Stub:
         self.radio = Radio(config.radio.range_m, config.radio.loss, config.radio.latency_s,
                            np.random.default_rng(np.random.SeedSequence([sitl.seed, 0, 4])))
         self.handler = Handler(self)
+        security = config.security
+        self.signing_key = security.key() if security.sign_autopilot_link else None
+        self.sign_ground = self.signing_key is not None and security.sign_ground_link
+        self.accept_unsigned = security.accept_unsigned
         self._epoch = epoch_unix_s
         self._lock = threading.RLock()
         self._stop = threading.Event()
@@ -182,6 +196,12 @@ class Stub:
             for ep, home in zip(self.endpoints(), homes_for(self.config, self.n)):
                 v = Vehicle(ep.sysid, home, self.frame, self.config.sitl, 0.0)
                 sv = SimVehicle(v, ep, self.config.sitl.seed, self.config.sitl, epoch, 0.0)
+                if self.signing_key is not None:
+                    sv.agent.enable_signing(self.signing_key, AUTOPILOT_LINK_ID, self.accept_unsigned,
+                                            self._signing_now())
+                    if self.sign_ground:
+                        sv.ground.enable_signing(self.signing_key, GROUND_LINK_ID, self.accept_unsigned,
+                                                 self._signing_now())
                 sv.ap_sock = udp_socket(self.host, ep.autopilot_port)
                 socks.append(sv.ap_sock)
                 sv.swarm_sock = udp_socket(self.host, ep.swarm_port)
@@ -265,7 +285,8 @@ class Stub:
                     "home": v.home, "mode": v.mode, "armed": v.armed, "landed": v.land_complete,
                     "dead": v.dead, "battery": v.battery_remaining(),
                     "autopilot_client": sv.ap_addr, "swarm_client": sv.swarm_addr,
-                    "autopilot_bad_frames": sv.ap_parser.bad_frames, "swarm_bad_frames": sv.swarm_parser.bad_frames}
+                    "autopilot_bad_frames": sv.ap_parser.bad_frames, "swarm_bad_frames": sv.swarm_parser.bad_frames,
+                    "signing_autopilot": sv.agent.signing_summary(), "signing_ground": sv.ground.signing_summary()}
 
     def inject_fault(self, kind: str, vehicle: int, *, at: float | None = None, duration: float | None = None,
                      fraction: float | None = None, links=None) -> int:
@@ -296,7 +317,9 @@ class Stub:
                     "per_vehicle": {s: {"ap_tx": sv.agent.tx, "ap_rx": sv.agent.rx, "ground_tx": sv.ground.tx,
                                         "ground_rx": sv.ground.rx, "ap_bad": sv.ap_parser.bad_frames,
                                         "swarm_bad": sv.swarm_parser.bad_frames,
-                                        "radio_rx_dropped": sv.radio_rx_dropped}
+                                        "radio_rx_dropped": sv.radio_rx_dropped,
+                                        "signing_autopilot": sv.agent.signing_summary(),
+                                        "signing_ground": sv.ground.signing_summary()}
                                     for s, sv in self.vehicles.items()},
                     "faults": [f.as_dict() for f in self.faults.all()]}
 
@@ -311,6 +334,11 @@ class Stub:
         pass
 
     # --------------------------------------------------------- sending
+    @staticmethod
+    def _signing_now() -> int:
+        """The signing clock: wall time as a MAVLink time stamp (the spec's; sim time runs faster)."""
+        return signing_timestamp(time.time())
+
     def _fault_time(self) -> float:
         """Sim time for fault windows: now, not the last tick (a fault injected just now applies at once)."""
         return max(self._t, self.sim_time())
@@ -329,11 +357,11 @@ class Stub:
         if chan is sv.agent:
             if sv.ap_addr is None:
                 return
-            data = chan.enc.pack(msg)
+            data = chan.enc.pack(msg, self._signing_now() if chan.verifier is not None else 0)
             if not self._link_blocked(sv, "autopilot") and send_to(sv.ap_sock, data, sv.ap_addr):
                 chan.tx += 1
         else:
-            data = chan.enc.pack(msg)
+            data = chan.enc.pack(msg, self._signing_now() if chan.verifier is not None else 0)
             if self._link_blocked(sv, "ground"):
                 return
             dests = list(self.ground_peers)
@@ -482,6 +510,9 @@ class Stub:
         if sv.vehicle.dead:
             return
         msgs = sv.ap_parser.parse(data)
+        if sv.agent.verifier is not None and msgs:  # signing: frames that fail it do nothing at all
+            now = self._signing_now()
+            msgs = [m for m in msgs if sv.agent.admit(m, now)]
         if not msgs:
             return
         sv.ap_addr = addr  # udpin: answer whoever talked last
@@ -521,6 +552,8 @@ class Stub:
             for sv in targets:
                 if sv.vehicle.dead or self._link_blocked(sv, "ground"):
                     continue
+                if sv.ground.verifier is not None and not sv.ground.admit(msg, self._signing_now()):
+                    continue  # each vehicle judges for itself (its own streams), as separate autopilots do
                 sv.ground.rx += 1
                 self.handler.handle(sv, sv.ground, msg)
                 self._flush_outbox(sv, self._t)

@@ -14,6 +14,12 @@ the first send, re-sent (confirmation + 1) on a timeout, and failed as ``Command
 (with the MAV_RESULT) or ``CommandTimeout``.
 
 Timeouts here are wall-clock (``loop.time()``): they are about the link, not the mission.
+
+MAVLink 2 signing (docs/security.md): ``enable_signing`` makes the codec sign what it sends and
+runs every inbound frame — the whole raw frame, ``msg.get_msgbuf()`` — through a
+``SignatureVerifier`` before the dispatch table sees it; a frame it rejects (unsigned, wrongly
+signed, replayed, a stale new stream) is dropped and counted there. The signing clock is the
+wall clock (``time.time``, the shell's edge), read per frame.
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ import asyncio
 import logging
 import math
 import os
+import time
 from collections import defaultdict
 from dataclasses import dataclass, field
 from typing import Callable
@@ -33,6 +40,9 @@ from pymavlink import mavutil  # noqa: E402
 
 mavutil.set_dialect("ardupilotmega")
 mav = mavutil.mavlink
+
+from swarm_mission.protocol.signing import (ACCEPTING, AUTOPILOT_LINK_ID, SignatureVerifier,  # noqa: E402
+                                            advance_timestamp, configure_codec, counters_dict, signing_timestamp)
 
 log = logging.getLogger("swarm_mission.agent.link")
 
@@ -89,9 +99,12 @@ Handler = Callable[[object], None]
 class MavlinkConnection:
     """One pymavlink connection read from the asyncio loop; inbound messages to ``dispatch``."""
 
-    def __init__(self, url: str, source_system: int, source_component: int, name: str = "link"):
+    def __init__(self, url: str, source_system: int, source_component: int, name: str = "link",
+                 clock: Callable[[], float] = time.time):
         self.url = url
         self.name = name
+        self.clock = clock  # wall clock (unix s) for signing time stamps
+        self.verifier: SignatureVerifier | None = None  # set by enable_signing
         try:
             self.conn = mavutil.mavlink_connection(url, source_system=source_system,
                                                    source_component=source_component)
@@ -106,6 +119,15 @@ class MavlinkConnection:
         self._datagrams = isinstance(self.conn, mavutil.mavudp)
         self._loop: asyncio.AbstractEventLoop | None = None
         self._closed = False
+
+    def enable_signing(self, key: bytes, link_id: int, accept_unsigned: bool = False) -> None:
+        """Sign outgoing frames with ``key`` as ``link_id``; verify every inbound frame before dispatch."""
+        configure_codec(self.mav, key, link_id, signing_timestamp(self.clock()))
+        self.verifier = SignatureVerifier(key, accept_unsigned=accept_unsigned)
+
+    def signing_summary(self) -> dict | None:
+        """The verifier's counters (accepted, unsigned, bad_signature, replay, ...), None when unsigned."""
+        return None if self.verifier is None else counters_dict(self.verifier.counters)
 
     def on(self, msg_type: str, handler: Handler) -> None:
         """Register ``handler`` for messages of ``msg_type`` (e.g. "HEARTBEAT"; "*" for all)."""
@@ -147,19 +169,38 @@ class MavlinkConnection:
                 continue
             if msgs is None:
                 break
-            for msg in msgs:
-                handled += 1
-                if msg.get_type() == "BAD_DATA":
-                    self.counters.bad_data += 1
-                    continue
-                self.counters.rx += 1
-                if not self.accept(msg):
-                    self.counters.other_systems += 1
-                    continue
-                self.dispatch(msg)
+            handled += self.handle(msgs)
         if handled >= MAX_DRAIN:
             self._readable.set()  # more may be waiting: come back after others had their turn
         return handled
+
+    def handle(self, msgs) -> int:
+        """Inbound messages: count, verify (when signing), filter by source, dispatch; how many."""
+        verifier = self.verifier
+        for msg in msgs:
+            if msg.get_type() == "BAD_DATA":
+                self.counters.bad_data += 1
+                continue
+            self.counters.rx += 1
+            if verifier is not None and verifier.check(msg.get_msgbuf(), signing_timestamp(self.clock())) \
+                    not in ACCEPTING:
+                continue  # counted by the verifier
+            if not self.accept(msg):
+                self.counters.other_systems += 1
+                continue
+            self.dispatch(msg)
+        return len(msgs)
+
+    def feed_datagram(self, data: bytes) -> int:
+        """One UDP datagram through the whole inbound path (parser, verifier, filter, dispatch), as
+        ``drain`` does for what the socket delivers; the number of messages. Never raises."""
+        try:
+            msgs = self.parse_datagram(data)
+        except Exception:
+            self.counters.recv_errors += 1
+            log.debug("%s: receive error", self.name, exc_info=True)
+            return 0
+        return self.handle(msgs)
 
     def _read(self) -> list | None:
         """The messages of one read; None when nothing is waiting."""
@@ -169,6 +210,10 @@ class MavlinkConnection:
         data = self.conn.recv()
         if not data:
             return None
+        return self.parse_datagram(data)
+
+    def parse_datagram(self, data: bytes) -> list:
+        """The messages of one datagram (BAD_DATA included), parsed alone."""
         # One datagram holds whole frames: parse it alone, so junk in one (a stray 0xFD that
         # starts a "frame" of garbage) can never swallow the real frames of the next.
         p = self.mav
@@ -195,6 +240,8 @@ class MavlinkConnection:
         if self._closed:
             return False
         try:
+            if self.verifier is not None:
+                advance_timestamp(self.mav, signing_timestamp(self.clock()))
             self.mav.send(msg)
         except Exception:
             self.counters.send_errors += 1
@@ -255,12 +302,15 @@ class AutopilotLink:
     """The agent's link to its own autopilot (system ``sysid``, component 1)."""
 
     def __init__(self, url: str, sysid: int, compid: int = mav.MAV_COMP_ID_ONBOARD_COMPUTER,
-                 command_timeout_s: float = 3.0, command_retries: int = 2):
+                 command_timeout_s: float = 3.0, command_retries: int = 2, key: bytes | None = None,
+                 accept_unsigned: bool = False):
         self.sysid = sysid
         self.compid = compid
         self.command_timeout_s = command_timeout_s
         self.command_retries = command_retries
         self.link = MavlinkConnection(url, sysid, compid, name=f"autopilot {sysid}")
+        if key is not None:  # security.sign_autopilot_link: one link, one link id
+            self.link.enable_signing(key, AUTOPILOT_LINK_ID, accept_unsigned)
         self.link.accept = self._from_our_vehicle
         self.link.on("COMMAND_ACK", self._on_ack)
         self.link.on("HEARTBEAT", self._on_heartbeat)

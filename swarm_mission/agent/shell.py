@@ -153,11 +153,15 @@ class MissionAgent:
         if self._restore() == "ended":
             return self.summary
         a = self.agent_cfg
+        security = self.config.security  # MAVLink 2 signing (docs/security.md)
         try:
+            key = security.key() if security.enabled else None
             self.link = AutopilotLink(self.spec.autopilot_url, self.sysid, a.compid, a.command_timeout_s,
-                                      a.command_retries)
+                                      a.command_retries, key=key if security.sign_autopilot_link else None,
+                                      accept_unsigned=security.accept_unsigned)
             self.swarm = SwarmLink(self.spec.swarm_url, self.sysid, a.compid, self.config.world.arena,
-                                   a.tunnel_payload_type, self._on_tunnel_event)
+                                   a.tunnel_payload_type, self._on_tunnel_event, key=key,
+                                   accept_unsigned=security.accept_unsigned)
             self._register_handlers()
             self.link.start()
             self.swarm.start()
@@ -766,6 +770,10 @@ class MissionAgent:
             s.autopilot_link = self.link.link.counters.as_dict()
         if self.swarm is not None:
             s.tunnel = self.swarm.summary()
+        signing = {name: link.link.signing_summary() for name, link in (("swarm", self.swarm), ("autopilot", self.link))
+                   if link is not None and link.link.verifier is not None}
+        if signing:
+            s.signing = signing
         if self.journal is not None:
             s.journal = {**(s.journal or {}), "written": self.journal.written, "errors": self.journal.errors}
 

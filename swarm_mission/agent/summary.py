@@ -57,6 +57,9 @@ class AgentSummary:
     commands: dict = field(default_factory=dict)
     tunnel: dict = field(default_factory=dict)
     autopilot_link: dict = field(default_factory=dict)
+    # MAVLink 2 signing, per link ("swarm", "autopilot" when signed): the verifier's counters
+    # (accepted, accepted_unsigned, unsigned, bad_signature, replay, stale_stream, malformed, rejected)
+    signing: dict = field(default_factory=dict)
     kalman: dict = field(default_factory=dict)
     peers: dict = field(default_factory=dict)
     journal: dict | None = None

@@ -9,6 +9,11 @@ module only moves bytes and counts. Garbage never raises: it is counted and drop
 We also send a HEARTBEAT now and then: a UDP radio port only learns where to deliver our
 peers' frames once we have said something, and a peer's heartbeat is not evidence of anything
 we use (liveness is judged from valid tunnel frames).
+
+With a swarm key (``security.key_file`` / ``passphrase``) every frame we send is signed with our
+own link id (``swarm_link_id(sysid)``), and every frame we receive must carry a valid signature
+with a newer time stamp than the last from its (link id, system, component) stream, or it is
+dropped and counted before the codec sees it (``MavlinkConnection.enable_signing``).
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from swarm_mission.protocol import tunnel
+from swarm_mission.protocol.signing import swarm_link_id
 
 from .link import MavlinkConnection, mav
 
@@ -37,11 +43,13 @@ class SwarmCounters:
 
 class SwarmLink:
     def __init__(self, url: str, sysid: int, compid: int, arena, payload_type: int,
-                 on_event: Callable[[object], None]):
+                 on_event: Callable[[object], None], key: bytes | None = None, accept_unsigned: bool = False):
         self.sysid = sysid
         self.arena = arena
         self.payload_type = payload_type
         self.link = MavlinkConnection(url, sysid, compid, name=f"swarm {sysid}")
+        if key is not None:
+            self.link.enable_signing(key, swarm_link_id(sysid), accept_unsigned)
         self.link.accept = lambda msg: msg.get_srcSystem() != sysid  # our own echo, if the medium loops back
         self.receiver = tunnel.TunnelReceiver(arena, payload_type=payload_type, own_sysid=sysid)
         self.counters = SwarmCounters()

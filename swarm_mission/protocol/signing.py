@@ -141,9 +141,9 @@ class SignatureVerifier:
 
     def _check(self, frame: bytes, now: int) -> Verdict:
         self.timestamp = max(self.timestamp, now)
-        if len(frame) < 12 or frame[0] not in (0xFD, 0xFE):
-            return Verdict.MALFORMED
-        if not frame_is_signed(frame):
+        if len(frame) < 8 or frame[0] not in (0xFD, 0xFE) or (frame[0] == 0xFD and len(frame) < 12):
+            return Verdict.MALFORMED  # shorter than the smallest MAVLink 1 / 2 frame
+        if not frame_is_signed(frame):  # MAVLink 1 cannot be signed at all
             return Verdict.ACCEPTED_UNSIGNED if self.accept_unsigned else Verdict.UNSIGNED
         if len(frame) < 12 + SIGNATURE_BLOCK or len(frame) != 12 + frame[1] + SIGNATURE_BLOCK:
             return Verdict.MALFORMED
@@ -170,15 +170,41 @@ class SignatureVerifier:
         return Verdict.ACCEPTED
 
 
+ACCEPTING = frozenset({Verdict.ACCEPTED, Verdict.ACCEPTED_UNSIGNED})
+
+
+class _Forgetful(dict):
+    """A stream table that remembers nothing (pymavlink's own, which the verifier replaces)."""
+
+    def __setitem__(self, key, value) -> None:
+        pass
+
+
 def configure_codec(mav, key: bytes, link_id: int, timestamp: int) -> None:
     """Make a pymavlink ``MAVLink`` codec sign what it sends, and leave inbound checks to us.
 
     pymavlink would otherwise also check inbound signatures itself (with the flaw described
     above) and raise on the frames it rejects; its callback is set to let every frame through
     so that ``SignatureVerifier`` — run by the link shell on each frame — is the one judge.
+    pymavlink's own stream table is made to remember nothing: it would grow by one entry per
+    (link id, system, component) any sender ever claims, and nothing reads it any more.
     """
     mav.signing.secret_key = key
     mav.signing.link_id = link_id & 0xFF
     mav.signing.timestamp = max(int(timestamp), int(mav.signing.timestamp))
     mav.signing.sign_outgoing = True
     mav.signing.allow_unsigned_callback = lambda _mav, _msgid: True
+    mav.signing.stream_timestamps = _Forgetful()
+
+
+def advance_timestamp(mav, timestamp: int) -> None:
+    """Before a send: our time stamp follows the clock (pymavlink only adds 1 per frame), never
+    going back. Without this a long-running sender falls behind real time, and a receiver that
+    meets it for the first time (a restarted peer) would reject it as more than a minute old."""
+    if timestamp > mav.signing.timestamp:
+        mav.signing.timestamp = int(timestamp)
+
+
+def counters_dict(counters: SigningCounters) -> dict:
+    """The counters as the summaries report them (plus ``rejected``, their sum of drops)."""
+    return {**vars(counters), "rejected": counters.rejected}

@@ -58,6 +58,12 @@ def run(args: argparse.Namespace) -> int:
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
     from swarm_mission.agent.link import ConnectError
     from swarm_mission.agent.shell import AgentSpec, MissionAgent
+    from swarm_mission.protocol.signing import SigningKeyError
+
+    try:  # the signing key ([security]): read now, so a bad key file is a user error, not a crash
+        config.security.key()
+    except SigningKeyError as exc:
+        return _user_error(f"security.key_file: {exc}")
 
     spec = AgentSpec(config, args.sysid, args.autopilot, args.swarm, args.journal, args.robot_index)
     observer = None
