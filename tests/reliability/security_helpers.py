@@ -85,3 +85,38 @@ def _spec(config, sysid, autopilot_url, swarm_url):
     from swarm_mission.agent.shell import AgentSpec
 
     return AgentSpec(config, sysid, autopilot_url, swarm_url, None)
+
+
+def free_port_range(count: int) -> int:
+    """A base port b (multiple of 10, in 20000..60000) with b-2 .. b+count-1 all free right now."""
+    import random
+
+    for _ in range(50):
+        base = random.randrange(20000, 60000, 10)
+        socks = []
+        try:
+            for port in range(base - 2, base + count):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind(("127.0.0.1", port))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise RuntimeError("no free port range")
+
+
+def start_stub(config, vehicles: int, speedup: float = 20.0, **kw):
+    """A started sitl_stub on a free port range of 127.0.0.1 (the caller stops it)."""
+    from sitl_stub.server import Stub
+
+    last = None
+    for _ in range(10):
+        base = free_port_range(config.sitl.port_step * vehicles + 2)
+        try:
+            return Stub(config, vehicles=vehicles, speedup=speedup, base_port=base, ground_url="", **kw).start()
+        except OSError as exc:  # raced with someone for the range
+            last = exc
+    raise RuntimeError(f"no free port range: {last}")
