@@ -281,3 +281,75 @@ def test_intruder_cannot_inject_observations_or_commands(tmp_path):
         assert sw["accepted"] > 0 and sw["unsigned"] > 0 and sw["bad_signature"] > 0 and sw["replay"] > 0, sw
         assert ap["accepted"] > 0 and ap["unsigned"] > 0 and ap["bad_signature"] > 0, ap
         assert sw["accepted_unsigned"] == ap["accepted_unsigned"] == 0
+
+
+def _gcs(url: str, key: bytes | None = None):
+    from pymavlink import mavutil
+
+    conn = mavutil.mavlink_connection(url, source_system=255, source_component=190, dialect="ardupilotmega")
+    if key is not None:  # what MAVProxy's `signing key PASSPHRASE` does
+        conn.setup_signing(key, sign_outgoing=True)
+    return conn
+
+
+def _ack(conn, command: int, timeout: float = 1.5):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        msg = conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.2)
+        if msg is not None and msg.command == command:
+            return msg
+    return None
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("where", ["ground", "autopilot"])
+def test_a_signing_ground_station_commands_the_stub_and_an_unsigned_one_is_ignored(where):
+    """pymavlink with the key (as MAVProxy's ``signing key`` sets it up) gets COMMAND_ACKs and
+    signed telemetry that pymavlink itself verifies; the same commands unsigned get nothing."""
+    from swarm_mission.protocol.signing import key_from_passphrase as kfp
+
+    from security_helpers import PASSPHRASE
+
+    config = signed_case1(1)
+    stub = start_stub(config, vehicles=1, speedup=5.0)
+    port = stub.ground_port if where == "ground" else stub.endpoint(1).autopilot_port
+    plain, signed = _gcs(f"udpout:127.0.0.1:{port}"), _gcs(f"udpout:127.0.0.1:{port}", kfp(PASSPHRASE))
+    hb = (mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    try:
+        plain.mav.heartbeat_send(*hb)
+        plain.mav.command_long_send(1, 1, mav.MAV_CMD_DO_SET_MODE, 0, 1, BRAKE, 0, 0, 0, 0, 0)
+        assert _ack(plain, mav.MAV_CMD_DO_SET_MODE, 1.0) is None
+        assert stub.vehicle_state(1)["mode"] != BRAKE
+        signed.mav.heartbeat_send(*hb)
+        beat = signed.recv_match(type="HEARTBEAT", blocking=True, timeout=3.0)
+        assert beat is not None and beat.get_signed() and beat.get_srcSystem() == 1
+        assert signed.mav.signing.goodsig_count > 0 and signed.mav.signing.badsig_count == 0
+        signed.mav.command_long_send(1, 1, mav.MAV_CMD_DO_SET_MODE, 0, 1, BRAKE, 0, 0, 0, 0, 0)
+        ack = _ack(signed, mav.MAV_CMD_DO_SET_MODE)
+        assert ack is not None and ack.result == mav.MAV_RESULT_ACCEPTED and ack.get_signed()
+        assert stub.vehicle_state(1)["mode"] == BRAKE
+        counters = stub.vehicle_state(1)["signing_ground" if where == "ground" else "signing_autopilot"]
+        assert counters["unsigned"] == 2 and counters["accepted"] >= 2, counters
+    finally:
+        plain.close()
+        signed.close()
+        stub.stop()
+
+
+@pytest.mark.timeout(30)
+def test_an_unsigned_ground_endpoint_when_configured():
+    config = signed_case1(1, "security.sign_ground_link=false")
+    stub = start_stub(config, vehicles=1, speedup=5.0)
+    gcs = _gcs(f"udpout:127.0.0.1:{stub.ground_port}")
+    try:
+        gcs.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        beat = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=3.0)
+        assert beat is not None and not beat.get_signed()
+        gcs.mav.command_long_send(1, 1, mav.MAV_CMD_DO_SET_MODE, 0, 1, BRAKE, 0, 0, 0, 0, 0)
+        ack = _ack(gcs, mav.MAV_CMD_DO_SET_MODE)
+        assert ack is not None and ack.result == mav.MAV_RESULT_ACCEPTED
+        assert stub.vehicle_state(1)["signing_ground"] is None
+        assert stub.vehicle_state(1)["signing_autopilot"] is not None  # the autopilot link still signed
+    finally:
+        gcs.close()
+        stub.stop()
