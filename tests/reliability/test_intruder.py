@@ -353,3 +353,52 @@ def test_an_unsigned_ground_endpoint_when_configured():
     finally:
         gcs.close()
         stub.stop()
+
+
+@pytest.mark.timeout(30)
+def test_signing_stamps_follow_the_wall_clock_so_late_and_restarted_peers_agree():
+    """Our stamps are the clock (not pymavlink's +1 per frame): after two minutes of running, a
+    peer that meets us for the first time still accepts us, and so does one that heard the
+    previous incarnation of a restarted agent."""
+    from swarm_mission.agent.link import MavlinkConnection
+    from swarm_mission.protocol.signing import SignatureVerifier, Verdict, signing_timestamp
+
+    from security_helpers import PASSPHRASE, free_udp_socket
+
+    key = key_from_passphrase(PASSPHRASE)
+    clock = [1_800_000_000.0]
+    rx = free_udp_socket()
+    rx.settimeout(2.0)
+    url = f"udpout:127.0.0.1:{rx.getsockname()[1]}"
+    hb = mav.MAVLink_heartbeat_message(mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
+
+    def stamp(frame: bytes) -> int:
+        return int.from_bytes(frame[-12:-6], "little")
+
+    first = MavlinkConnection(url, 2, 191, clock=lambda: clock[0])
+    first.enable_signing(key, 2)
+    old_peer = SignatureVerifier(key)
+    try:
+        first.send(hb)
+        f1 = rx.recv(1024)
+        assert stamp(f1) >= signing_timestamp(clock[0])
+        assert old_peer.check(f1, signing_timestamp(clock[0])) is Verdict.ACCEPTED
+        clock[0] += 120.0  # two minutes later
+        first.send(hb)
+        f2 = rx.recv(1024)
+        assert stamp(f2) >= signing_timestamp(clock[0])
+        assert old_peer.check(f2, signing_timestamp(clock[0])) is Verdict.ACCEPTED
+        assert SignatureVerifier(key).check(f2, signing_timestamp(clock[0])) is Verdict.ACCEPTED  # a new peer
+    finally:
+        first.close()
+    clock[0] += 1.0  # the agent restarts: a new codec, its stamps from the clock again
+    second = MavlinkConnection(url, 2, 191, clock=lambda: clock[0])
+    second.enable_signing(key, 2)
+    try:
+        second.send(hb)
+        f3 = rx.recv(1024)
+        assert old_peer.check(f3, signing_timestamp(clock[0])) is Verdict.ACCEPTED
+        assert old_peer.check(f2, signing_timestamp(clock[0])) is Verdict.REPLAY
+    finally:
+        second.close()
+        rx.close()
