@@ -54,6 +54,8 @@ HEARTBEAT_PERIOD_S = 1.0
 SWARM_HEARTBEAT_PERIOD_S = 2.0
 FOUND_REPEAT_GAP_S = 0.2
 PLAUSIBLE_SIGNAL_FACTOR = 100.0  # a peer's sample beyond this many times planner.max_signal is a lie
+READY_NAME = "SWREADY"  # NAMED_VALUE_INT on the swarm link: this vehicle is at its layer (the start barrier)
+READY_PERIOD_MS = 200  # autopilot ms between READY announcements while waiting
 
 
 @dataclass(frozen=True)
@@ -127,6 +129,9 @@ class MissionAgent:
         self.link_lost = False
         self.time_up_sent = False
         self.detected = False
+        self.peers_ready: set[int] = set()  # peers heard at their layer (READY) or already searching
+        self.barrier_since_ms: int | None = None
+        self.ready_sent_ms: int | None = None
         self.final_broadcast_sent = False
         self.ending_journalled = False
         self.stop_requested = False
@@ -275,6 +280,7 @@ class MissionAgent:
         on("NAMED_VALUE_FLOAT", self._on_named_float)
         on("NAMED_VALUE_INT", self._on_named_int)
         on("STATUSTEXT", self._on_statustext)
+        self.swarm.link.on("NAMED_VALUE_INT", self._on_swarm_named_int)
 
     def _on_heartbeat(self, msg) -> None:
         if not AutopilotLink.is_autopilot_heartbeat(msg) or not self.connected:
@@ -317,8 +323,9 @@ class MissionAgent:
             rel = self.tracker.relative_alt_m
             tolerance = max(0.05, 0.05 * self.rules.altitude_m)
             if rel is not None and abs(rel - self.takeoff_rel_alt) <= tolerance:
-                self.takeoff_rel_alt = self.takeoff_deadline_ms = None
-                self._post(sm.ReachedAltitude())
+                if self._start_barrier_passed(now_ms):
+                    self.takeoff_rel_alt = self.takeoff_deadline_ms = None
+                    self._post(sm.ReachedAltitude())
             elif self.takeoff_deadline_ms is not None and now_ms >= self.takeoff_deadline_ms:
                 self.takeoff_rel_alt = self.takeoff_deadline_ms = None
                 self._post(sm.CommandTimedOut(sm.Command.TAKEOFF))
@@ -337,6 +344,36 @@ class MissionAgent:
                 self._post(sm.MissionTimeUp())
             for vehicle in self.peers.expire(t):
                 self._event_log(f"peer {vehicle} silent for {self.peers.timeout_s:g} s: its plan no longer counts")
+
+    def _start_barrier_passed(self, now_ms: int) -> bool:
+        """The swarm starts together, as the fast simulator's robots all leave at t = 0: at its layer an
+        agent announces READY on the swarm link and holds until every peer (``mission.robots`` − 1)
+        is heard ready or searching, or ``agent.start_barrier_s`` of autopilot time has passed.
+        Without it each mission started at its own agent's takeoff, spread by the agents' start-up
+        (up to ~4 s of sim time at 10x on a loaded machine) and the climbs to different layers."""
+        wait_ms = int(self.agent_cfg.start_barrier_s * 1000)
+        others = self.config.mission.robots - 1
+        if wait_ms <= 0 or others <= 0 or self.tracker.started:
+            return True
+        if self.barrier_since_ms is None:
+            self.barrier_since_ms = now_ms
+            self._event_log(f"at altitude: waiting up to {self.agent_cfg.start_barrier_s:g} s for {others} peers")
+        if self.ready_sent_ms is None or now_ms - self.ready_sent_ms >= READY_PERIOD_MS:
+            self.ready_sent_ms = now_ms
+            self.swarm.link.send(self.swarm.link.mav.named_value_int_encode(
+                now_ms & 0xFFFFFFFF, READY_NAME.encode(), 1))
+        ready = len(self.peers_ready - {self.sysid})
+        if ready >= others:
+            self._event_log(f"start: all {others} peers ready after {(now_ms - self.barrier_since_ms) / 1000:.2f} s")
+            return True
+        if now_ms - self.barrier_since_ms >= wait_ms:
+            self._event_log(f"start: {ready} of {others} peers ready after {self.agent_cfg.start_barrier_s:g} s")
+            return True
+        return False
+
+    def _on_swarm_named_int(self, msg) -> None:
+        if _name(msg) == READY_NAME and msg.value >= 1:
+            self.peers_ready.add(msg.get_srcSystem())
 
     @property
     def recording(self) -> bool:
@@ -378,6 +415,7 @@ class MissionAgent:
         now = self.tracker.mission_time()
         if isinstance(event, tunnel.BatchComplete):
             return
+        self.peers_ready.add(event.sender)  # a peer that talks on the tunnel is past its start
         self.peers.heard(event.sender, now)
         self._observe("on_message", event, self.sysid, now, "delivered")
         if isinstance(event, tunnel.ObservationsReceived):

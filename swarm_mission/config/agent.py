@@ -35,6 +35,8 @@ class AgentSection:
     found_repeats: int = 3  # FOUND is broadcast this many times (the radio may lose one)
     signal_name: str = "SIGNAL"  # NAMED_VALUE_FLOAT carrying the signal-sensor reading
     detector_name: str = "SRC_DET"  # NAMED_VALUE_INT: 1 when the source detector confirms the source
+    # --- added for full stack vs fast simulator (issue 6) ---
+    start_barrier_s: float = 5.0  # autopilot s an agent at its layer waits for its peers (READY) before starting; 0: off
 
     def _check(self):
         if self.altitude_min_m >= self.altitude_max_m:
@@ -62,6 +64,8 @@ class AgentSection:
             yield "kf_gate_probability", "must be in (0, 1)"
         if self.kf_reset_after < 1:
             yield "kf_reset_after", "must be >= 1"
+        if self.start_barrier_s < 0:
+            yield "start_barrier_s", "must be >= 0"
         for name in ("connect_timeout_s", "position_rate_hz", "takeoff_timeout_s", "waypoint_resend_s"):
             if not getattr(self, name) > 0:
                 yield name, "must be > 0"

@@ -168,6 +168,9 @@ def build_summary(config, run_dir: Path, sysids, exit_codes: dict, crashed: dict
         "detector_first": None if detection is None else {"sysid": detection[0], "sim_time_s": detection[1],
                                                           "mission_time_s": detector_t_found},
         "mission_start_sim_s": swarm_start,
+        # how far apart the agents' own mission starts were (0 in the fast simulator; the start
+        # barrier, agent.start_barrier_s, keeps it near the radio latency)
+        "mission_start_spread_s": (max(mission_starts) - swarm_start) if mission_starts else None,
         **extra,
         "per_vehicle": vehicles,
     }
