@@ -31,6 +31,28 @@ MISSION_STATE_NAME = "MSTATE"  # NAMED_VALUE_INT the agents send with their miss
 
 GCS_SYSID = 255
 GCS_COMPID = 190  # MAV_COMP_ID_MISSIONPLANNER, what a ground station usually uses
+GCS_LINK_ID = 200  # signing link id of our ground links (the stub's own ground channel uses 1)
+
+
+def add_signing_options(parser) -> None:
+    """``--key-file`` / ``--passphrase`` for ground commands on a signed link (docs/security.md)."""
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--key-file", metavar="PATH", help="sign with this 32-byte MAVLink 2 key (raw or 64 hex digits)")
+    group.add_argument("--passphrase", metavar="TEXT", help="sign with the key derived from TEXT (as MAVProxy's "
+                                                             "`signing setup`)")
+    parser.add_argument("--accept-unsigned", action="store_true",
+                        help="with a key, still read unsigned frames (off by default)")
+
+
+def signing_key(args) -> bytes | None:
+    """The key the ground command's options name, or None (unsigned link)."""
+    from swarm_mission.protocol.signing import key_from_passphrase, load_key
+
+    if getattr(args, "key_file", None):
+        return load_key(args.key_file)
+    if getattr(args, "passphrase", None):
+        return key_from_passphrase(args.passphrase)
+    return None
 
 
 def pymavlink_url(url: str) -> str:
@@ -222,7 +244,10 @@ class GroundLink:
     ``hello()`` sends a GCS HEARTBEAT, which an ``udpout:`` peer needs before it answers.
     """
 
-    def __init__(self, url: str, source_system: int = GCS_SYSID, source_component: int = GCS_COMPID):
+    def __init__(self, url: str, source_system: int = GCS_SYSID, source_component: int = GCS_COMPID,
+                 key: bytes | None = None, accept_unsigned: bool = False):
+        """``key``: sign what we send (link id ``GCS_LINK_ID``) and drop inbound frames that are
+        unsigned (unless ``accept_unsigned``), wrongly signed or replayed, as a signing GCS does."""
         self.url = pymavlink_url(url)
         try:
             self.conn = mavutil.mavlink_connection(self.url, source_system=source_system,
@@ -233,8 +258,23 @@ class GroundLink:
         except Exception as exc:  # pymavlink raises plain Exceptions for unknown URL shapes
             raise OSError(f"cannot open {url}: {exc}") from exc
         self.mav = self.conn.mav
+        self.verifier = None
+        if key is not None:
+            from swarm_mission.protocol.signing import SignatureVerifier, configure_codec, signing_timestamp
+
+            configure_codec(self.mav, key, GCS_LINK_ID, signing_timestamp(time.time()))
+            self.verifier = SignatureVerifier(key, accept_unsigned=accept_unsigned)
+
+    def _now(self) -> int:
+        from swarm_mission.protocol.signing import advance_timestamp, signing_timestamp
+
+        now = signing_timestamp(time.time())
+        advance_timestamp(self.mav, now)
+        return now
 
     def hello(self) -> None:
+        if self.verifier is not None:
+            self._now()
         try:
             self.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE)
         except OSError:  # udpout to a peer not up yet: it will hear the next one
@@ -254,8 +294,11 @@ class GroundLink:
                 continue
             if msg is None:
                 break
-            if msg.get_type() != "BAD_DATA":
-                msgs.append(msg)
+            if msg.get_type() == "BAD_DATA":
+                continue
+            if self.verifier is not None and not self.verifier.accepts(msg.get_msgbuf(), self._now()):
+                continue
+            msgs.append(msg)
         return msgs
 
     def set_message_interval(self, sysid: int, msg_id: int, hz: float) -> None:
@@ -266,6 +309,8 @@ class GroundLink:
     def command_long(self, sysid: int, command: int, *params: float, confirmation: int = 0,
                      compid: int = 1) -> None:
         p = [float(v) for v in params] + [0.0] * (7 - len(params))
+        if self.verifier is not None:
+            self._now()
         try:
             self.mav.command_long_send(sysid, compid, command, confirmation, *p)
         except OSError:

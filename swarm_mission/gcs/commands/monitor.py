@@ -29,6 +29,9 @@ def register(subparsers) -> None:
     parser.add_argument("--json", action="store_true", help="with --once: print the vehicles as JSON instead")
     parser.add_argument("--rate", type=float, default=2.0, metavar="HZ",
                         help="position/battery stream rate to request (vehicle clock Hz, default 2)")
+    from swarm_mission.gcs.groundlink import add_signing_options
+
+    add_signing_options(parser)
     parser.set_defaults(func=run)
 
 
@@ -37,10 +40,12 @@ def run(args: argparse.Namespace) -> int:
     from rich.live import Live
 
     from swarm_mission.gcs.errors import UserError
+    from swarm_mission.gcs.groundlink import signing_key
+    from swarm_mission.protocol.signing import SigningKeyError
     from swarm_mission.gcs.display import fleet_table
     from swarm_mission.gcs.groundlink import Fleet, FleetWatcher, GroundLink
 
-    frame = None
+    frame = config = None
     fleet_kw = {}
     if args.config:
         from swarm_mission.config import load_config
@@ -50,8 +55,11 @@ def run(args: argparse.Namespace) -> int:
         frame = arena_frame(config.geo.origin_lat, config.geo.origin_lon, config.geo.origin_alt)
         fleet_kw = {"signal_name": config.sitl.signal_name, "detector_name": config.sitl.detector_name}
     try:
-        link = GroundLink(args.connect)
-    except OSError as exc:
+        key = signing_key(args)
+        if key is None and config is not None and config.security.enabled:
+            key = config.security.key()  # the mission's own key, when its config is given
+        link = GroundLink(args.connect, key=key, accept_unsigned=args.accept_unsigned)
+    except (OSError, SigningKeyError) as exc:
         raise UserError(str(exc)) from None
     fleet = Fleet(frame, **fleet_kw)
     watcher = FleetWatcher(link, fleet, args.rate)

@@ -25,17 +25,22 @@ def register(subparsers) -> None:
     parser.add_argument("--retries", type=int, default=2, help="re-sends to a vehicle that did not answer (default 2)")
     parser.add_argument("--confirm", type=float, default=3.0, metavar="S",
                         help="then wait up to S s for every accepting vehicle's heartbeat to say RTL (0: don't)")
+    from swarm_mission.gcs.groundlink import add_signing_options
+
+    add_signing_options(parser)
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from swarm_mission.gcs.errors import UserError
+    from swarm_mission.gcs.groundlink import signing_key
+    from swarm_mission.protocol.signing import SigningKeyError
     from swarm_mission.gcs.commanding import command_all, discover
     from swarm_mission.gcs.groundlink import Fleet, GroundLink, mav
 
     try:
-        link = GroundLink(args.connect)
-    except OSError as exc:
+        link = GroundLink(args.connect, key=signing_key(args), accept_unsigned=args.accept_unsigned)
+    except (OSError, SigningKeyError) as exc:
         raise UserError(str(exc)) from None
     with link:
         fleet = Fleet()
