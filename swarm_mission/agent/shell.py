@@ -118,6 +118,7 @@ class MissionAgent:
         self.batch = 0
         self.warm_start = None
         self.target: tuple[float, float, float] | None = None  # arena x, y, alt above the origin
+        self._last_sent_target: tuple[float, float, float] | None = None  # the fence's fallback for a NaN target
         self.progress: TargetProgress | None = None
         self.takeoff_deadline_ms: int | None = None
         self.takeoff_rel_alt: float | None = None
@@ -632,20 +633,29 @@ class MissionAgent:
 
     # ===================================================================== waypoints and planning
 
+    def _fenced(self, x: float, y: float, alt: float, fallback=None):
+        """The geofence (arena box, altitude limits) applied to a target; adjustments are counted."""
+        a = self.agent_cfg
+        fenced = clamp_to_geofence(x, y, alt, self.config.world.arena, a.altitude_min_m, a.altitude_max_m,
+                                   fallback=fallback, margin=a.geofence_margin_m)
+        if fenced.adjusted:
+            self.summary.geofence_adjusted += 1
+            self._event_log(f"geofence: {fenced.reason}")
+        return fenced
+
     def _send_target(self) -> None:
+        """Send the current target — every position target leaves through here, fenced."""
         if self.target is None:
             return
+        fenced = self._fenced(*self.target, fallback=self._last_sent_target)
+        self.target = self._last_sent_target = (fenced.x, fenced.y, fenced.alt)
         lat, lon, rel = self.tracker.global_target(*self.target)
         self.link.send_position_target(lat, lon, rel)
         self.summary.targets_sent += 1
 
     def _send_waypoint(self, waypoint, altitude_m: float) -> None:
         a = self.agent_cfg
-        fenced = clamp_to_geofence(waypoint[0], waypoint[1], altitude_m, self.config.world.arena, a.altitude_min_m,
-                                   a.altitude_max_m, fallback=self.target, margin=a.geofence_margin_m)
-        if fenced.adjusted:
-            self.summary.geofence_adjusted += 1
-            self._event_log(f"geofence: {fenced.reason}")
+        fenced = self._fenced(waypoint[0], waypoint[1], altitude_m, fallback=self.target)
         leg_start = self.tracker.position() or fenced.point
         self.target = (fenced.x, fenced.y, fenced.alt)
         now_ms = self.tracker.clock.now_ms or 0

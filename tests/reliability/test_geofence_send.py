@@ -114,9 +114,6 @@ def test_no_waypoint_target_leaves_the_fence(margin):
 
 
 @pytest.mark.timeout(60)
-@pytest.mark.xfail(strict=True, reason="MissionAgent._takeoff's in-air branch sends the current position and "
-                   "the layer altitude without clamp_to_geofence (shell.py, outside this change); fence it, "
-                   "or fence every target in _send_target, and this passes")
 def test_resume_climb_target_stays_inside_the_fence():
     """An agent restarted with its vehicle in the air climbs with a position target at the current
     position (NAV_TAKEOFF is refused in the air). That target, too, must be fenced: a vehicle that
