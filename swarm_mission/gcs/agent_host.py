@@ -85,7 +85,7 @@ async def run_agents(specs, stop: asyncio.Event, run_dir: Path, recording_id: st
     from swarm_mission.agent.link import ConnectError
     from swarm_mission.agent.shell import MissionAgent
 
-    agents = [MissionAgent(spec, _observer(run_dir, spec.sysid, recording_id)) for spec in specs]
+    agents = [MissionAgent(spec, _observer(run_dir, spec.sysid, recording_id, spec.config)) for spec in specs]
 
     async def one(agent):
         try:
@@ -113,7 +113,7 @@ async def run_agents(specs, stop: asyncio.Event, run_dir: Path, recording_id: st
                 close()
 
 
-def _observer(run_dir: Path, sysid: int, recording_id: str | None):
+def _observer(run_dir: Path, sysid: int, recording_id: str | None, config=None):
     if not recording_id:
         return None
     from swarm_mission.gcs.recording import agent_rrd
@@ -122,7 +122,8 @@ def _observer(run_dir: Path, sysid: int, recording_id: str | None):
     path = agent_rrd(run_dir, sysid)
     path.parent.mkdir(parents=True, exist_ok=True)
     # truth stays out: the orchestrator adds it when merging (agents never know it)
-    return RerunObserver(path, recording_id=recording_id, vehicles=[sysid], log_truth=False, log_wall_time=False)
+    return RerunObserver(path, recording_id=recording_id, vehicles=[sysid], log_truth=False, log_wall_time=False,
+                         config=config, background_models=True)
 
 
 if __name__ == "__main__":

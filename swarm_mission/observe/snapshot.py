@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .rrd_reader import Recording, depth_image
+from .rrd_reader import Recording, depth_image, mission_report
 
 
 def _static_image(recording: Recording, entity: str):
@@ -63,13 +63,13 @@ def render_mission(paths, out: str | Path, title: str | None = None) -> Path:
     source = recording.static("world/truth/source", "Points2D:positions")
     if source:
         ax.plot(source[0][0], source[0][1], "x", color="red", ms=10, mew=2, label="source")
-    result = recording.property("result") if recording.has("__properties/result") else {}
+    report = mission_report(recording)
+    if report.found_position is not None:
+        ax.plot(*report.found_position[:2], "*", color="white", ms=14, mec="black", label="found here")
     if title is None:
-        mission = recording.property("mission") if recording.has("__properties/mission") else {}
-        found = result.get("found")
+        mission = report.mission or {}
         title = f"{mission.get('config', '')} {mission.get('variant', '')}: " + (
-            f"found by vehicle {result.get('finder')} at t = {result.get('t_found', 0):.1f} s"
-            if found else "source not found")
+            f"found by vehicle {report.finder} at t = {report.t_found:.1f} s" if report.found else "source not found")
     ax.set_title(title)
     ax.set_xlabel("x east (m)")
     ax.set_ylabel("y north (m)")

@@ -73,7 +73,8 @@ def run(args: argparse.Namespace) -> int:
         Path(args.rrd).parent.mkdir(parents=True, exist_ok=True)
         # truth stays out: agents never know it (the orchestrator adds it when merging)
         observer = RerunObserver(args.rrd, recording_id=args.recording_id or f"agent-{args.sysid}",
-                                 vehicles=[args.sysid], log_truth=False, log_wall_time=False)
+                                 vehicles=[args.sysid], log_truth=False, log_wall_time=False, config=config,
+                                 background_models=True)
     agent = MissionAgent(spec, observer)
 
     async def main() -> object:
