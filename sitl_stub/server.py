@@ -51,6 +51,11 @@ MAX_GROUND_PEERS = 8
 GROUND_LINK_ID = 1  # signing link id of each vehicle's ground channel (the autopilot link is 0)
 
 
+# Broadcast messages of a companion computer that ArduPilot's routing forwards to the GCS and
+# that ground tools read (swarm-mission monitor's mission state column).
+ROUTED_TO_GROUND = frozenset({"HEARTBEAT", "NAMED_VALUE_INT", "NAMED_VALUE_FLOAT", "STATUSTEXT"})
+
+
 @dataclass(frozen=True)
 class Endpoint:
     sysid: int
@@ -163,7 +168,7 @@ class Stub:
         self.control: ControlServer | None = None
         self.ground_peers: dict = {}
         self.ground_parser = FrameParser()
-        self.counters = {"ground_rx": 0, "ground_tx": 0, "control_rx": 0}
+        self.counters = {"ground_rx": 0, "ground_tx": 0, "ground_routed": 0, "control_rx": 0}
         self.vehicles: dict[int, SimVehicle] = {}
         self._bound = False
 
@@ -364,13 +369,32 @@ class Stub:
             data = chan.enc.pack(msg, self._signing_now() if chan.verifier is not None else 0)
             if self._link_blocked(sv, "ground"):
                 return
-            dests = list(self.ground_peers)
-            if self.ground_dest is not None and self.ground_dest not in self.ground_peers:
-                dests.append(self.ground_dest)
-            for addr in dests:
+            for addr in self._ground_destinations():
                 if send_to(self.ground_sock, data, addr):
                     chan.tx += 1
                     self.counters["ground_tx"] += 1
+
+    def _ground_destinations(self) -> list:
+        dests = list(self.ground_peers)
+        if self.ground_dest is not None and self.ground_dest not in self.ground_peers:
+            dests.append(self.ground_dest)
+        return dests
+
+    def _route_to_ground(self, sv, msgs) -> None:
+        """ArduPilot's MAVLink routing, the part clients rely on: a broadcast message from another
+        component of this system on the autopilot link (the companion's heartbeat, its NAMED_VALUE
+        mission state, its STATUSTEXT) is forwarded, frame unchanged, to the ground channel."""
+        if self._link_blocked(sv, "ground"):
+            return
+        frames = [bytes(m.get_msgbuf()) for m in msgs
+                  if m.get_srcSystem() == sv.vehicle.sysid and m.get_srcComponent() != 1
+                  and getattr(m, "target_system", 0) == 0 and m.get_type() in ROUTED_TO_GROUND]
+        if not frames:
+            return
+        data = b"".join(frames)
+        for addr in self._ground_destinations():
+            if send_to(self.ground_sock, data, addr):
+                self.counters["ground_routed"] += len(frames)
 
     def _send_both(self, sv, build) -> None:
         for chan in (sv.agent, sv.ground):
@@ -521,6 +545,7 @@ class Stub:
         for msg in msgs:
             sv.agent.rx += 1
             self.handler.handle(sv, sv.agent, msg)
+        self._route_to_ground(sv, msgs)
         self._flush_outbox(sv, self._t)
 
     def _from_swarm_client(self, sv, data: bytes, addr) -> None:
