@@ -141,3 +141,55 @@ def test_stop_request_while_connecting_does_not_wait_for_the_timeout():
     assert took < 3.0
     assert not summary.success and summary.reason == "stopped before the vehicle answered"
     assert summary.final_phase == "connecting"
+
+
+@pytest.mark.timeout(30)
+def test_stream_request_falls_back_to_request_data_stream_when_refused():
+    """An autopilot that answers SET_MESSAGE_INTERVAL with UNSUPPORTED (older firmware) gets
+    REQUEST_DATA_STREAM for the position and status groups instead."""
+    port = free_port_range(1)
+    fake = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    fake.bind(("127.0.0.1", port))
+    fake.setblocking(False)
+    parser = mav.MAVLink(None)
+    requested = []
+
+    async def autopilot(agent_addr):
+        loop = asyncio.get_running_loop()
+        while True:
+            data, _ = await loop.sock_recvfrom(fake, 4096)
+            for msg in parser.parse_buffer(data) or []:
+                if msg.get_type() == "COMMAND_LONG" and msg.command == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
+                    ack = mav.MAVLink_command_ack_message(msg.command, mav.MAV_RESULT_UNSUPPORTED, 0, 0,
+                                                          msg.get_srcSystem(), msg.get_srcComponent())
+                    fake.sendto(frame(ack, 3), agent_addr)
+                elif msg.get_type() == "REQUEST_DATA_STREAM":
+                    requested.append((msg.target_system, msg.req_stream_id, msg.req_message_rate, msg.start_stop))
+
+    async def scenario():
+        loop = asyncio.get_running_loop()
+        link = AutopilotLink(f"udpout:127.0.0.1:{port}", 3, command_timeout_s=0.3, command_retries=1)
+        link.start()
+        rx = asyncio.create_task(link.link.receive_forever())
+        try:
+            hello = asyncio.create_task(link.wait_heartbeat(2.0))
+            _, agent_addr = await loop.sock_recvfrom(fake, 4096)
+            fake.sendto(frame(HEARTBEAT, 3), agent_addr)
+            await hello
+            answering = asyncio.create_task(autopilot(agent_addr))
+            how = await link.request_streams({mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 10.0})
+            await asyncio.sleep(0.2)
+            answering.cancel()
+            return how, link.stats
+        finally:
+            rx.cancel()
+            link.close()
+
+    try:
+        how, stats = run_in_loop(scenario(), 20)
+    finally:
+        fake.close()
+    assert how == "data_stream"
+    assert stats.rejections == [("MAV_CMD_SET_MESSAGE_INTERVAL", "MAV_RESULT_UNSUPPORTED")]  # refused, not lost
+    assert (3, mav.MAV_DATA_STREAM_POSITION, 10, 1) in requested
+    assert (3, mav.MAV_DATA_STREAM_EXTENDED_STATUS, 10, 1) in requested
