@@ -298,6 +298,38 @@ class CommandStats:
     rejections: list = field(default_factory=list)  # (command name, result name)
 
 
+class ClockRate:
+    """How fast the autopilot's clock runs against ours (sim seconds per wall second under the
+    stub's speedup, 1 on a real vehicle), from its ``time_boot_ms`` stamps and our arrival times.
+
+    The rate is measured over windows of at least ``window_s`` of wall time, from the newest
+    stamp seen; messages stamped a little earlier than the newest (one datagram's messages are
+    not in stamp order) are skipped; a stamp far behind the window's start (a reboot, a wrap)
+    starts a new window. 1.0 until the first window is complete."""
+
+    REBOOT_MS = 10_000  # a stamp this far behind the window's start: the clock started again
+
+    def __init__(self, window_s: float = 1.0):
+        self.window_s = window_s
+        self.rate = 1.0
+        self._start: tuple[float, int] | None = None
+        self._newest = -1
+
+    def observe(self, wall_s: float, boot_ms: int) -> None:
+        if self._start is None or boot_ms < self._start[1] - self.REBOOT_MS or wall_s < self._start[0]:
+            self._start = (wall_s, boot_ms)
+            self._newest = boot_ms
+            return
+        if boot_ms <= self._newest:
+            return
+        self._newest = boot_ms
+        span = wall_s - self._start[0]
+        if span >= self.window_s:
+            measured = (boot_ms - self._start[1]) / 1000.0 / span
+            self.rate = min(max(measured, 0.01), 10_000.0)
+            self._start = (wall_s, boot_ms)
+
+
 class AutopilotLink:
     """The agent's link to its own autopilot (system ``sysid``, component 1)."""
 
@@ -317,6 +349,9 @@ class AutopilotLink:
         self.stats = CommandStats()
         self.heartbeat = None  # the vehicle's latest HEARTBEAT
         self.heartbeat_wall = -math.inf  # loop.time() it arrived
+        self.last_rx_wall = -math.inf  # loop.time() of the latest message from the autopilot
+        self.clock_rate = ClockRate()  # its clock against ours (the watchdog counts in its seconds)
+        self.link.on("*", self._on_any)
         self.mav_type = mav.MAV_TYPE_QUADROTOR
         self._first_heartbeat = asyncio.Event()
         self._waiters: dict[int, list[_AckWaiter]] = defaultdict(list)
@@ -331,6 +366,20 @@ class AutopilotLink:
     def is_autopilot_heartbeat(msg) -> bool:
         return (msg.get_srcComponent() == mav.MAV_COMP_ID_AUTOPILOT1 and msg.autopilot != mav.MAV_AUTOPILOT_INVALID
                 and msg.type not in (mav.MAV_TYPE_GCS, mav.MAV_TYPE_ONBOARD_CONTROLLER))
+
+    def _on_any(self, msg) -> None:
+        if msg.get_srcComponent() != mav.MAV_COMP_ID_AUTOPILOT1:
+            return
+        now = asyncio.get_running_loop().time()
+        self.last_rx_wall = now
+        boot = getattr(msg, "time_boot_ms", None)
+        if isinstance(boot, int):
+            self.clock_rate.observe(now, boot)
+
+    def silence(self, now_wall: float) -> tuple[float, float]:
+        """(seconds of the autopilot's clock, seconds of wall) since it was last heard."""
+        wall = now_wall - self.last_rx_wall
+        return wall * self.clock_rate.rate, wall
 
     def _on_heartbeat(self, msg) -> None:
         if not self.is_autopilot_heartbeat(msg):

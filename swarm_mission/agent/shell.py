@@ -48,6 +48,7 @@ from swarm_mission.protocol import tunnel
 log = logging.getLogger("swarm_mission.agent")
 
 PHASE_INDEX = {phase: i for i, phase in enumerate(sm.Phase)}  # MSTATE values (docs/agent.md)
+WATCHDOG_MIN_WALL_S = 0.5  # the watchdog never calls a link lost after less wall silence than this
 MAX_SAMPLES_PER_UPDATE = tunnel.SAMPLES_PER_FRAGMENT * 200  # well under the codec's 255 fragments
 STARTUP_TELEMETRY_WAIT_S = 3.0  # wall: first position / landed state before judging "airborne"
 HEARTBEAT_PERIOD_S = 1.0
@@ -771,15 +772,22 @@ class MissionAgent:
             await asyncio.sleep(HEARTBEAT_PERIOD_S)
 
     async def _watchdog_task(self) -> None:
+        """``agent.link_timeout_s`` counts the autopilot's own seconds: under the stub's speedup X a
+        10 s freeze is 10/X s of wall, and a wall-clock timeout would miss it. The silence is the
+        wall time since the autopilot's last message × its measured clock rate (1 on a real
+        vehicle); at least WATCHDOG_MIN_WALL_S of wall must pass too, so a busy event loop at a
+        high speedup is not taken for a dead link."""
         loop = asyncio.get_running_loop()
         timeout = self.agent_cfg.link_timeout_s
         while True:
-            await asyncio.sleep(min(0.25, timeout / 4))
-            silent = loop.time() - self.link.heartbeat_wall
-            if self.connected and not self.link_lost and silent > timeout:
+            rate = self.link.clock_rate.rate
+            await asyncio.sleep(min(0.25, max(0.01, timeout / (4.0 * rate))))
+            silent, wall = self.link.silence(loop.time())
+            if self.connected and not self.link_lost and silent > timeout and wall > WATCHDOG_MIN_WALL_S:
                 self.link_lost = True
                 self.summary.link_losses += 1
-                self._event_log(f"autopilot silent for {silent:.2f} s (timeout {timeout:g} s): link lost")
+                self._event_log(f"autopilot silent for {silent:.2f} s (timeout {timeout:g} s): link lost "
+                                f"({wall:.2f} s of wall at {rate:.3g}x)")
                 self._post(sm.LinkLost())
 
     # ===================================================================== reporting

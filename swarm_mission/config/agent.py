@@ -14,7 +14,7 @@ class AgentSection:
     acceptance_radius_m: float = 0.0  # 0: derived from the leg length (5% of V*T)
     tunnel_payload_type: int = 33000  # private range, not 32769/32770 (ArduPilot's)
     peer_timeout_s: float = 60.0  # a silent peer's plan stops shaping ours after this long
-    link_timeout_s: float = 5.0  # watchdog: autopilot silent this long -> failsafe
+    link_timeout_s: float = 5.0  # watchdog: autopilot silent this long (its clock's seconds) -> failsafe
     on_link_loss: str = "hold"  # hold | rtl
     on_signal: str = "rtl"  # what SIGINT/SIGTERM does: rtl | land | none
     command_retries: int = 2  # re-sends after a rejected / timed-out command, then the agent gives up

@@ -159,8 +159,8 @@ def test_radio_loss_30_percent_with_half_a_second_latency_still_finds_the_source
 # ------------------------------------------------------------------------------------------ 3
 
 FREEZE_S = 10.0  # sim seconds
-FREEZE_SPEEDUP = 5.0  # 10 s of sim is 2 s of wall, against a 1 s (wall) watchdog
-LINK_TIMEOUT_S = 1.0
+FREEZE_SPEEDUP = 5.0  # 10 s of sim is 2 s of wall
+LINK_TIMEOUT_S = 5.0  # the default watchdog, in the autopilot's seconds (1 s of wall at 5x)
 SILENT = re.compile(r"autopilot silent for ([0-9.]+) s \(timeout ([0-9.]+) s\): link lost")
 
 
@@ -181,9 +181,9 @@ def _frozen_run(out, on_link_loss):
     a = agent_summary(out, 1)
     silences = [float(m.group(1)) for m in map(SILENT.search, a["events"]) if m]
     assert a["link_losses"] == 1 and len(silences) == 1, a["events"]
-    # noticed once the heartbeats had been missing for the timeout, one watchdog poll later at most
-    # (+ slack for a loaded machine); the last heartbeat came at most 1 s of sim before the freeze
-    assert LINK_TIMEOUT_S <= silences[0] < LINK_TIMEOUT_S + 1.0, silences
+    # noticed once the autopilot had been silent for the timeout (its seconds), one watchdog poll
+    # later at most (≤ 0.25 s of wall = 1.25 s of sim at 5x, + slack for a loaded machine)
+    assert LINK_TIMEOUT_S <= silences[0] < LINK_TIMEOUT_S + 2.0, silences
     freeze_t = frozen["at"] - mission_start_s(journal(out, 1))  # vehicle 1's mission time
     return s, a, silences[0], freeze_t
 
@@ -210,7 +210,7 @@ def test_frozen_autopilot_link_holds_then_resumes(tmp_path):
     assert (1, events[lost]) in texts and (1, events[restored]) in texts, texts[-20:]
     assert any(v == 1 and "link_lost_hold" in t for v, t in texts) and \
         any(v == 1 and "link restored: re-planning from here" in t for v, t in texts)
-    report("autopilot link frozen 10 s, hold", silence_at_detection_wall_s=silence, link_timeout_wall_s=LINK_TIMEOUT_S,
+    report("autopilot link frozen 10 s, hold", silence_at_detection_s=silence, link_timeout_s=LINK_TIMEOUT_S,
            speedup=FREEZE_SPEEDUP, freeze_mission_t=freeze_t, first_plan_after_restore_s=resumed[0] - freeze_t - FREEZE_S,
            outcome=a["reason"], found=s["found"], events=a["events"], wall_s=s["wall_s"])
 
@@ -228,7 +228,7 @@ def test_frozen_autopilot_link_with_on_link_loss_rtl_returns_and_lands(tmp_path)
     assert a["commands"]["accepted"] >= 4  # GUIDED, arm, takeoff, and the RTL
     v2 = _vehicle(s, 2)
     assert v2["final_state"] == "done" and v2["success"] and v2["decisions"] > a["decisions"]
-    report("autopilot link frozen 10 s, rtl", silence_at_detection_wall_s=silence, link_timeout_wall_s=LINK_TIMEOUT_S,
+    report("autopilot link frozen 10 s, rtl", silence_at_detection_s=silence, link_timeout_s=LINK_TIMEOUT_S,
            speedup=FREEZE_SPEEDUP, freeze_mission_t=freeze_t, outcome=a["reason"], final_phase=a["final_phase"],
            vehicle1_decisions=a["decisions"], vehicle2=(v2["reason"], v2["decisions"]), events=a["events"],
            wall_s=s["wall_s"])
