@@ -11,13 +11,11 @@ from .schema import (
     PlannerSection,
     RadioSection,
     WorldConfig,
-    config_from_table,
     load_config,
-    with_values,
 )
 
 __all__ = [
     "VARIANTS", "ConfigError", "FaultSpec", "GeoSection", "MissionConfig", "MissionSection", "Peak",
-    "PlannerSection", "RadioSection", "WorldConfig", "apply_overrides", "config_from_table", "load_config",
-    "parse_override", "with_values",
+    "PlannerSection", "RadioSection", "WorldConfig", "apply_overrides", "load_config",
+    "parse_override",
 ]

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Literal
 
@@ -221,12 +221,3 @@ def load_config(path: str | Path, overrides: Iterable[str] = ()) -> MissionConfi
     table.setdefault("name", path.stem)
     table["source_path"] = str(path)
     return build(MissionConfig, table, source=str(path))
-
-
-def config_from_table(table: dict, source: str = "<table>") -> MissionConfig:
-    return build(MissionConfig, table, source=source)
-
-
-def with_values(config: MissionConfig, **sections) -> MissionConfig:
-    """A copy with whole sections replaced (e.g. with_values(cfg, mission=replace(cfg.mission, robots=10)))."""
-    return replace(config, **sections)

@@ -266,9 +266,6 @@ class GaussianProcess:
         grad = -(w.sum(1)[:, None] * x - w @ self.X_) / self.hyper_.length_scale**2
         return mean, self.y_std_ * grad
 
-    def std_normalized_prior(self) -> float:
-        return math.sqrt(self.hyper_.signal_var)
-
 
 class PendingConditioned:
     """σ of a fitted GP conditioned also on pending inputs P (no targets, no refit).

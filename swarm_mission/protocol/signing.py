@@ -80,13 +80,6 @@ def frame_source(frame: bytes | bytearray) -> tuple[int, int]:
     return frame[5], frame[6]
 
 
-def sign_frame(frame_without_signature: bytes, key: bytes, link_id: int, timestamp: int) -> bytes:
-    """Append a signature block to an unsigned-but-flagged MAVLink 2 frame (for tests and tools)."""
-    block = bytes([link_id]) + timestamp.to_bytes(6, "little")
-    digest = hashlib.sha256(key + frame_without_signature + block).digest()[:6]
-    return frame_without_signature + block + digest
-
-
 class Verdict(Enum):
     ACCEPTED = "accepted"
     ACCEPTED_UNSIGNED = "accepted_unsigned"  # only when unsigned frames are explicitly allowed
