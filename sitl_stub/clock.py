@@ -7,29 +7,35 @@ from __future__ import annotations
 
 
 class SimClock:
-    """Maps wall-clock readings (seconds, any monotonic origin) to sim seconds since start."""
+    """Maps wall-clock readings (seconds, any monotonic origin) to sim seconds since start.
+
+    The mapping is one tuple (sim0, wall0, speedup), replaced whole by ``set_speedup``: a reader
+    on another thread (the control interface, tests) sees the old mapping or the new one, never
+    a mix of the two (which would be a jump in sim time)."""
 
     def __init__(self, speedup: float, wall_start: float):
         if speedup <= 0:
             raise ValueError("speedup must be > 0")
-        self.speedup = float(speedup)
-        self._wall0 = float(wall_start)
-        self._sim0 = 0.0
+        self._map = (0.0, float(wall_start), float(speedup))
+
+    @property
+    def speedup(self) -> float:
+        return self._map[2]
 
     def sim_at(self, wall: float) -> float:
-        return self._sim0 + (wall - self._wall0) * self.speedup
+        sim0, wall0, speedup = self._map
+        return sim0 + (wall - wall0) * speedup
 
     def wall_at(self, sim: float) -> float:
         """The wall reading at which sim time ``sim`` is reached (for sleeping until an event)."""
-        return self._wall0 + (sim - self._sim0) / self.speedup
+        sim0, wall0, speedup = self._map
+        return wall0 + (sim - sim0) / speedup
 
     def set_speedup(self, speedup: float, wall: float) -> None:
         """Change speed without a jump in sim time."""
         if speedup <= 0:
             raise ValueError("speedup must be > 0")
-        self._sim0 = self.sim_at(wall)
-        self._wall0 = wall
-        self.speedup = float(speedup)
+        self._map = (self.sim_at(wall), float(wall), float(speedup))
 
 
 def time_boot_ms(sim: float) -> int:

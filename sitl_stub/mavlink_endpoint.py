@@ -98,9 +98,13 @@ def parse_hostport(text: str) -> tuple[str, int] | None:
 
 def udp_socket(host: str, port: int) -> socket.socket:
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 0)
-    s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-    s.bind((host, port))
+    try:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 0)
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        s.bind((host, port))
+    except OSError:  # a taken port: don't leak the socket (the caller tries another range)
+        s.close()
+        raise
     s.setblocking(False)
     return s
 

@@ -166,6 +166,7 @@ class MavlinkConnection:
             except Exception:  # a parser or socket error: count it and carry on with the next read
                 self.counters.recv_errors += 1
                 log.debug("%s: receive error", self.name, exc_info=True)
+                handled += 1  # a read that keeps failing must not hold the event loop forever
                 continue
             if msgs is None:
                 break

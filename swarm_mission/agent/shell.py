@@ -567,7 +567,7 @@ class MissionAgent:
     async def _stop_command(self, command: int) -> None:
         try:
             await self.link.command_long(command)
-        except (CommandRejected, CommandTimeout) as exc:
+        except Exception as exc:  # rejected, timed out, or not sendable: stop at once instead
             self._event_log(f"stop: {exc}")
             self._post(_StopRequest(second=True))
         # Success shows as ModeChanged(RTL/LAND): the state machine goes RETURNING/LANDING, and _feed ends.
@@ -603,6 +603,11 @@ class MissionAgent:
         except CommandTimeout as exc:
             self._event_log(str(exc))
             self._post(sm.CommandTimedOut(command))
+            return
+        except Exception as exc:  # a command that cannot even be sent must not take the agent down
+            log.exception("agent %d: %s failed", self.sysid, command.value)
+            self._event_log(f"{command.value} failed: {exc}")
+            self._post(sm.CommandRejected(command, "ERROR"))
             return
         if effect is None:
             return

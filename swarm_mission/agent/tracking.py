@@ -24,19 +24,41 @@ LANDED_UNDEFINED, ON_GROUND, IN_AIR, TAKEOFF, LANDING = 0, 1, 2, 3, 4
 
 
 class BootClock:
-    """The autopilot's time_boot_ms, unwrapped (monotone across the 49.7-day wrap)."""
+    """The autopilot's time_boot_ms, unwrapped (monotone across the 49.7-day wrap) and kept
+    continuous across a reboot of the autopilot.
+
+    A stamp a little behind the latest (messages out of order) does not move the clock. A run of
+    ``REBOOT_AFTER`` stamps each more than ``REBOOT_GAP_MS`` behind means the autopilot's clock
+    started again (the Kalman filter applies the same rule): from then on its stamps are offset
+    so that our time carries on from where it was, and mission time, T_max and time-outs keep
+    running instead of freezing at the old boot's latest stamp."""
+
+    REBOOT_AFTER = 20
+    REBOOT_GAP_MS = 1000
 
     def __init__(self):
         self.raw_ms: int | None = None
         self.wraps = 0
+        self.offset_ms = 0  # added to the autopilot's stamps after a reboot
         self.now_ms: int | None = None  # the latest unwrapped stamp
+        self.reboots = 0
+        self._behind = 0
 
     def unwrap(self, raw_ms: int) -> int:
         t = self.peek(raw_ms)
         if self.now_ms is None or t >= self.now_ms:  # a late stamp from before a wrap does not move the clock
             self.raw_ms = int(raw_ms) & 0xFFFFFFFF
-            self.wraps = t >> 32
+            self.wraps = (t - self.offset_ms) >> 32
             self.now_ms = t
+            self._behind = 0
+        elif self.now_ms - t > self.REBOOT_GAP_MS:
+            self._behind += 1
+            if self._behind >= self.REBOOT_AFTER:
+                raw = int(raw_ms) & 0xFFFFFFFF
+                self.offset_ms = self.now_ms - raw
+                self.raw_ms, self.wraps, self._behind = raw, 0, 0
+                self.reboots += 1
+                t = self.now_ms
         return t
 
     def peek(self, raw_ms: int) -> int:
@@ -48,7 +70,7 @@ class BootClock:
                 t += _WRAP_MS
             elif raw - self.raw_ms > _WRAP_MS // 2:
                 t -= _WRAP_MS
-        return t
+        return t + self.offset_ms
 
 
 class VehicleTracker:

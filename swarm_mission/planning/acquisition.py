@@ -25,7 +25,9 @@ _LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 
 def exploitation_weight(t: float, t_max: float) -> float:
     """α of Eq. alpha-adapt: ≈0.04 at t = 0, 0.5 at T_max/3, ≈0.97 at 0.7 T_max."""
-    return 1.0 / (1.0 + math.exp(-10.0 * (t / t_max - 1.0 / 3.0)))
+    # the logistic written so that it cannot overflow for any t (exp of a non-positive number)
+    z = 10.0 * (t / t_max - 1.0 / 3.0)
+    return 1.0 / (1.0 + math.exp(-z)) if z >= 0 else math.exp(z) / (1.0 + math.exp(z))
 
 
 def source_seeking(x: np.ndarray, x_star, grad: bool = False):

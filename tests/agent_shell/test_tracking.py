@@ -16,6 +16,21 @@ def test_boot_clock_unwraps_the_uint32_wrap():
     assert c.unwrap(0x20) == (1 << 32) + 0x20
 
 
+def test_boot_clock_carries_on_across_an_autopilot_reboot():
+    c = BootClock()
+    for t in range(590_000, 600_001, 100):
+        c.unwrap(t)
+    assert c.now_ms == 600_000
+    assert c.unwrap(599_950) == 599_950 and c.now_ms == 600_000  # out of order: not a reboot
+    # the autopilot restarts: its stamps begin again near 0; after a run of them our clock goes on
+    stamps = [c.unwrap(t) for t in range(0, 3000, 100)]
+    assert c.reboots == 1
+    assert max(stamps[: BootClock.REBOOT_AFTER - 1]) < 600_000 and c.now_ms >= 600_000
+    after = [c.unwrap(t) for t in range(3000, 5000, 100)]
+    assert after == sorted(after) and after[0] > 600_000  # monotone, continuing from the old boot
+    assert after[-1] - after[0] == 1900  # at the autopilot's rate
+
+
 def test_arrival_within_acceptance_radius_and_resend_without_progress():
     p = TargetProgress((1.0, 0.0), sent_ms=0, acceptance_m=0.05, resend_after_ms=3000)
     assert p.update((0.0, 0.0), 0) == ""

@@ -22,6 +22,8 @@ def test_alpha_schedule_matches_the_paper():
     assert acq.exploitation_weight(0, 100) < 0.04
     ts = np.linspace(0, 100, 50)
     assert np.all(np.diff([acq.exploitation_weight(t, 100) for t in ts]) > 0)
+    # any mission time, even a nonsense one, gives a weight in [0, 1] (no overflow)
+    assert acq.exploitation_weight(-1e9, 100) == 0.0 and acq.exploitation_weight(1e9, 100) == 1.0
 
 
 def test_source_seeking_is_one_at_the_model_maximum_and_its_gradient_is_right():
