@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from swarm_mission.protocol.tunnel import QUANT_MARGIN
 from swarm_mission.types import Observation
 
 
@@ -92,7 +93,7 @@ def plausible(obs: Observation, arena, max_abs_value: float) -> bool:
     GPS noise at the edges) and with a value no signal of this mission could have. A peer that lies
     beyond these bounds is counted and dropped; within them nothing can tell a lie from a reading."""
     (x0, x1), (y0, y1) = arena
-    mx, my = 0.125 * (x1 - x0), 0.125 * (y1 - y0)
+    mx, my = QUANT_MARGIN * (x1 - x0), QUANT_MARGIN * (y1 - y0)
     return (x0 - mx <= obs.x <= x1 + mx and y0 - my <= obs.y <= y1 + my and math.isfinite(obs.value)
             and abs(obs.value) <= max_abs_value)
 

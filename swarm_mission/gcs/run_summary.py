@@ -62,13 +62,6 @@ def model_rmse(X: np.ndarray, y: np.ndarray, config, grid, truth) -> float | Non
     return float(mapping_error(model.predict, grid, truth))
 
 
-def _first(d: dict, *keys, default=None):
-    for key in keys:
-        if key in d and d[key] is not None:
-            return d[key]
-    return default
-
-
 def vehicle_entry(sysid: int, summary: dict | None, state, n_obs: int, rmse: float | None, exit_code,
                   crashed: bool) -> dict:
     """One per_vehicle row: the agent's summary (``agent.summary.AgentSummary``) as it reported it,

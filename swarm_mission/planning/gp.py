@@ -238,10 +238,6 @@ class GaussianProcess:
         self.alpha_ = sla.cho_solve((self.L_, True), yn - h.mean, check_finite=False)
 
     # -------------------------------------------------------------- prediction
-    @property
-    def n_(self) -> int:
-        return self.X_.shape[0]
-
     def kernel(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return se_kernel(a, b, self.hyper_.signal_var, self.hyper_.length_scale)
 
