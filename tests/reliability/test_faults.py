@@ -90,7 +90,9 @@ def test_two_of_five_vehicles_killed_the_rest_find_the_source_and_the_dead_plans
         for d in dead:
             # silence counts from the last frame heard (its last plan, with that leg's samples)
             last_heard = max(r["rx"] for r in of_kind(records, "peer") if r["veh"] == d)
-            assert last_heard <= kill_t_hi + 0.5
+            # frames already in flight still arrive after the kill: the stub's radio delivers what it
+            # queued, and on a loaded machine the kill request's trip (wall) is more sim time at 10x
+            assert last_heard <= kill_t_hi + 1.5
             expires = last_heard + PEER_TIMEOUT_S
             # kept while silent for less than the timeout (a plan's t is when it was sent, after the
             # planner read the table) ...
