@@ -53,6 +53,10 @@ def main(argv=None) -> int:
     print(f"  ground endpoint: sends to {g[0]}:{g[1]} from udp {args.host}:{stub.ground_port}" if g else
           f"  ground endpoint: udp {args.host}:{stub.ground_port} (no fixed destination)")
     print(f"  control interface: udp {args.host}:{stub.control_port} (JSON, see docs/sitl.md)", flush=True)
+    ls = stub.lockstep
+    print(f"  lockstep: {'on' if ls.enabled else 'off'}" + (
+        f" (the clock holds while an agent announces DECIDING; a hold silent for {ls.timeout_s:g} s of wall ends)"
+        if ls.enabled else ""), flush=True)
 
     def _stop(signum, frame):
         stub.stop()

@@ -1,41 +1,64 @@
-"""The sim clock: sim seconds since start run ``speedup`` times faster than the wall.
+"""The sim clock: sim seconds since start run ``speedup`` times faster than the wall, unless held.
 
 Pure: the server loop reads the wall clock and hands it in; nothing here calls time.*.
 """
 
 from __future__ import annotations
 
+import math
+
 
 class SimClock:
     """Maps wall-clock readings (seconds, any monotonic origin) to sim seconds since start.
 
-    The mapping is one tuple (sim0, wall0, speedup), replaced whole by ``set_speedup``: a reader
-    on another thread (the control interface, tests) sees the old mapping or the new one, never
-    a mix of the two (which would be a jump in sim time)."""
+    The mapping is one tuple (sim0, wall0, speedup, held), replaced whole by ``set_speedup``,
+    ``hold`` and ``resume``: a reader on another thread (the control interface, tests) sees the
+    old mapping or the new one, never a mix of the two (which would be a jump in sim time).
+
+    While held (lockstep: an agent is inside a decision) sim time stands still at ``sim0``; on
+    ``resume`` it carries on from there, so a hold costs wall time and no sim time."""
 
     def __init__(self, speedup: float, wall_start: float):
         if speedup <= 0:
             raise ValueError("speedup must be > 0")
-        self._map = (0.0, float(wall_start), float(speedup))
+        self._map = (0.0, float(wall_start), float(speedup), False)
 
     @property
     def speedup(self) -> float:
         return self._map[2]
 
+    @property
+    def held(self) -> bool:
+        return self._map[3]
+
     def sim_at(self, wall: float) -> float:
-        sim0, wall0, speedup = self._map
-        return sim0 + (wall - wall0) * speedup
+        sim0, wall0, speedup, held = self._map
+        return sim0 if held else sim0 + (wall - wall0) * speedup
 
     def wall_at(self, sim: float) -> float:
-        """The wall reading at which sim time ``sim`` is reached (for sleeping until an event)."""
-        sim0, wall0, speedup = self._map
+        """The wall reading at which sim time ``sim`` is reached (for sleeping until an event);
+        +inf while held, unless ``sim`` is already reached."""
+        sim0, wall0, speedup, held = self._map
+        if held:
+            return wall0 if sim <= sim0 else math.inf
         return wall0 + (sim - sim0) / speedup
 
     def set_speedup(self, speedup: float, wall: float) -> None:
         """Change speed without a jump in sim time."""
         if speedup <= 0:
             raise ValueError("speedup must be > 0")
-        self._map = (self.sim_at(wall), float(wall), float(speedup))
+        self._map = (self.sim_at(wall), float(wall), float(speedup), self.held)
+
+    def hold(self, wall: float) -> None:
+        """Stop sim time at its value at ``wall`` (no effect if already held)."""
+        if not self.held:
+            self._map = (self.sim_at(wall), float(wall), self.speedup, True)
+
+    def resume(self, wall: float) -> None:
+        """Let sim time run again from where it was held (no effect if not held)."""
+        sim0, _wall0, speedup, held = self._map
+        if held:
+            self._map = (sim0, float(wall), speedup, False)
 
 
 def time_boot_ms(sim: float) -> int:

@@ -6,10 +6,11 @@ Requests (``{"op": ..., ...}``) and replies (always with ``"ok"``; ``"error"`` w
 - ``{"op": "info"}`` -> vehicles, speedup, ports (autopilot/swarm per sysid, ground, control)
 - ``{"op": "true_position", "vehicle": s}`` -> ``{"ok": true, "x":.., "y":.., "z":.., "t":..}`` (arena frame)
 - ``{"op": "state", "vehicle": s}`` -> mode, armed, landed, dead, battery, position, velocity, home
-- ``{"op": "fault", "kind": "kill|freeze|drop|deny_arm", "vehicle": s, "at": t?, "duration": d?,
-  "fraction": f?, "links": ["autopilot", "ground", "swarm"]?}`` -> ``{"ok": true, "id": n}``
+- ``{"op": "fault", "kind": "kill|freeze|drop|deny_arm", "vehicle": s, "at": t? | "at_mission": m?,
+  "duration": d?, "fraction": f?, "links": ["autopilot", "ground", "swarm"]?}`` -> ``{"ok": true, "id": n}``
+  (``at``: sim seconds since the stub's start, default now; ``at_mission``: seconds after the mission start)
 - ``{"op": "clear_faults", "vehicle": s?, "id": n?}`` -> ``{"ok": true, "removed": k}``
-- ``{"op": "stats"}`` -> counters (radio per link, bad frames, ...)
+- ``{"op": "stats"}`` -> counters (radio per link, bad frames, ..., ``lockstep``: holds, held wall time)
 - ``{"op": "stop"}`` -> ``{"ok": true}``, then the stub shuts down
 
 Malformed requests get ``{"ok": false, "error": ...}``; nothing here can stop the loop by accident.
@@ -68,7 +69,7 @@ class ControlServer:
         if op == "fault":
             fid = stub.inject_fault(str(req["kind"]), int(req["vehicle"]), at=req.get("at"),
                                     duration=req.get("duration"), fraction=req.get("fraction"),
-                                    links=req.get("links"))
+                                    links=req.get("links"), at_mission=req.get("at_mission"))
             return {"ok": True, "id": fid}
         if op == "clear_faults":
             v = req.get("vehicle")

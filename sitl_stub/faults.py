@@ -13,6 +13,12 @@ Kinds (the meaning of ``[[faults]]`` in the mission file, swarm_mission.config.F
   (param2 = 2989) bypasses it, as it bypasses ArduPilot's pre-arm checks.
 
 A run-time fault may be limited to some links (``links``: a subset of autopilot, ground, swarm).
+
+When: ``at`` counts sim seconds from the stub's start (which includes the agents' start-up, so the
+same ``at`` falls at different mission moments at different speedups); ``at_mission`` counts
+seconds from the swarm's mission start — the first decision any agent announces (DECIDING,
+``swarm_mission.protocol.decision``), the same instant the agents call t = 0. A mission-time fault
+waits, inactive, until that start is known (``start_mission``); with no mission agent it never fires.
 """
 
 from __future__ import annotations
@@ -74,9 +80,41 @@ class FaultBook:
 
     def __init__(self, faults=()):
         self._faults: list[Fault] = []
+        self._waiting: list[tuple[float, tuple]] = []  # (at_mission, fault arguments) until the mission starts
+        self.mission_start: float | None = None
         self._next_id = 1
         for f in faults:
-            self.add(f.kind, f.vehicle, f.at, f.duration, f.fraction, getattr(f, "links", None))
+            at_mission = getattr(f, "at_mission", None)
+            if at_mission is not None:
+                self.add_at_mission(f.kind, f.vehicle, at_mission, f.duration, f.fraction, getattr(f, "links", None))
+            else:
+                self.add(f.kind, f.vehicle, f.at or 0.0, f.duration, f.fraction, getattr(f, "links", None))
+
+    def add_at_mission(self, kind, vehicle, at_mission, duration=None, fraction=None, links=None) -> int:
+        """A fault ``at_mission`` seconds after the mission start; its id (the fault itself exists
+        from the start on: before, ``all()`` lists it as waiting)."""
+        if float(at_mission) < 0:
+            raise ValueError("at_mission must be >= 0")
+        make_fault(kind, vehicle, 0.0, duration, fraction, links)  # the same checks, now
+        if self.mission_start is not None:
+            return self.add(kind, vehicle, self.mission_start + float(at_mission), duration, fraction, links).id
+        fid = self._next_id
+        self._next_id += 1
+        self._waiting.append((float(at_mission), (kind, vehicle, duration, fraction, links, fid)))
+        return fid
+
+    def start_mission(self, t0: float) -> list[Fault]:
+        """The mission started at sim time ``t0``: schedule the mission-time faults (once)."""
+        if self.mission_start is not None:
+            return []
+        self.mission_start = float(t0)
+        scheduled = []
+        for at_mission, (kind, vehicle, duration, fraction, links, fid) in self._waiting:
+            fault = make_fault(kind, vehicle, self.mission_start + at_mission, duration, fraction, links, id=fid)
+            self._faults.append(fault)
+            scheduled.append(fault)
+        self._waiting.clear()
+        return scheduled
 
     def add(self, kind, vehicle, at, duration=None, fraction=None, links=None) -> Fault:
         fault = make_fault(kind, vehicle, at, duration, fraction, links, id=self._next_id)
@@ -86,13 +124,21 @@ class FaultBook:
 
     def clear(self, vehicle: int | None = None, fault_id: int | None = None) -> int:
         """Remove faults (all, one vehicle's, or one by id); a kill already applied stays applied."""
-        before = len(self._faults)
-        self._faults = [f for f in self._faults
-                        if not ((vehicle is None or f.vehicle == vehicle) and (fault_id is None or f.id == fault_id))]
-        return before - len(self._faults)
+        def matches(v, fid):
+            return (vehicle is None or v == vehicle) and (fault_id is None or fid == fault_id)
+
+        before = len(self._faults) + len(self._waiting)
+        self._faults = [f for f in self._faults if not matches(f.vehicle, f.id)]
+        self._waiting = [w for w in self._waiting if not matches(w[1][1], w[1][5])]
+        return before - len(self._faults) - len(self._waiting)
 
     def all(self) -> list[Fault]:
         return list(self._faults)
+
+    def waiting(self) -> list[dict]:
+        """Mission-time faults not yet scheduled (the mission has not started)."""
+        return [{"id": fid, "kind": kind, "vehicle": vehicle, "at_mission": at, "duration": duration,
+                 "fraction": fraction} for at, (kind, vehicle, duration, fraction, _links, fid) in self._waiting]
 
     def _active(self, vehicle: int, t: float, kind: str, link: str | None = None):
         for f in self._faults:

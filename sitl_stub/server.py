@@ -10,6 +10,14 @@ Sockets (all UDP on ``host``, default 127.0.0.1; see docs/sitl.md):
   ``ground_url`` (and to any address that has sent to it) and takes commands from anywhere.
 
 The loop (``_serve``) is the only code that reads the wall clock; everything else runs on sim time.
+
+Lockstep (``sitl.lockstep``, on by default; docs/sitl.md): while any vehicle's agent announces it is
+inside a decision (NAMED_VALUE_INT DECIDING = 1 on its autopilot link,
+``swarm_mission.protocol.decision``) the sim clock stands still — no physics, telemetry, sensor
+readings, radio deliveries or fault windows advance — so planning costs no simulated time however
+slow the host. Only HEARTBEATs keep flowing, every ``HOLD_HEARTBEAT_WALL_S`` of wall, so no link
+watchdog mistakes a hold for a dead autopilot. A hold ends when the agent says done, when its
+vehicle is killed, or after ``sitl.lockstep_timeout_s`` of wall without a refresh (``lockstep.py``).
 (MAVLink signing time stamps, when ``security.sign_autopilot_link`` is set, are wall-clock by the
 spec: ``_signing_now`` reads it for them, and for nothing else.)
 
@@ -34,6 +42,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from swarm_mission.config import MissionConfig
 from swarm_mission.geo import arena_frame
+from swarm_mission.protocol.decision import announced_state
 from swarm_mission.protocol.signing import AUTOPILOT_LINK_ID, signing_timestamp
 
 from . import telemetry
@@ -41,6 +50,7 @@ from .clock import SimClock
 from .control import ControlServer
 from .faults import FaultBook
 from .gcs_mavlink import Handler, named_value_float, named_value_int
+from .lockstep import Lockstep
 from .mavlink_endpoint import Channel, FrameParser, parse_hostport, send_to, udp_socket
 from .radio import Radio
 from .vehicle import Vehicle
@@ -49,6 +59,7 @@ from .world import SignalField
 log = logging.getLogger("sitl_stub")
 MAX_GROUND_PEERS = 8
 GROUND_LINK_ID = 1  # signing link id of each vehicle's ground channel (the autopilot link is 0)
+HOLD_HEARTBEAT_WALL_S = 0.1  # while the clock is held: every vehicle's HEARTBEAT this often (wall)
 
 
 # Broadcast messages of a companion computer that ArduPilot's routing forwards to the GCS and
@@ -150,6 +161,9 @@ class Stub:
         self.field = SignalField(config.world)
         self.sensor_hz = sitl.signal_rate_hz or config.mission.sensor_rate
         self.faults = FaultBook(config.faults)
+        self.lockstep = Lockstep(sitl.lockstep, sitl.lockstep_timeout_s)
+        self._next_hold_heartbeat = 0.0
+        self._wall_start: float | None = None
         self.radio = Radio(config.radio.range_m, config.radio.loss, config.radio.latency_s,
                            np.random.default_rng(np.random.SeedSequence([sitl.seed, 0, 4])))
         self.handler = Handler(self)
@@ -194,6 +208,7 @@ class Stub:
             return
         wall = time.monotonic()
         self._clock = SimClock(self.speedup, wall)
+        self._wall_start = wall
         epoch = time.time() if self._epoch is None else self._epoch
         sel = selectors.DefaultSelector()
         socks = []
@@ -294,11 +309,18 @@ class Stub:
                     "signing_autopilot": sv.agent.signing_summary(), "signing_ground": sv.ground.signing_summary()}
 
     def inject_fault(self, kind: str, vehicle: int, *, at: float | None = None, duration: float | None = None,
-                     fraction: float | None = None, links=None) -> int:
-        """Add a fault (kill | freeze | drop | deny_arm) from sim time ``at`` (default: now); returns its id."""
+                     fraction: float | None = None, links=None, at_mission: float | None = None) -> int:
+        """Add a fault (kill | freeze | drop | deny_arm) from sim time ``at`` (default: now), or
+        ``at_mission`` seconds after the swarm's mission start; returns its id."""
         with self._lock:
             if vehicle not in self.vehicles and self._bound:
                 raise ValueError(f"no vehicle with sysid {vehicle}")
+            if at_mission is not None:
+                if at is not None:
+                    raise ValueError("give at or at_mission, not both")
+                fid = self.faults.add_at_mission(kind, vehicle, float(at_mission), duration, fraction, links)
+                self._apply_kills(self.sim_time())
+                return fid
             start = self.sim_time() if at is None else float(at)
             fault = self.faults.add(kind, vehicle, start, duration, fraction, links)
             self._apply_kills(self.sim_time())
@@ -313,9 +335,20 @@ class Stub:
             self._clock.set_speedup(speedup, time.monotonic())
             self.speedup = float(speedup)
 
+    def lockstep_stats(self) -> dict:
+        """The lockstep's state and counters (held wall time includes a hold in progress)."""
+        with self._lock:
+            wall = time.monotonic()
+            ls = self.lockstep
+            return {"enabled": ls.enabled, "timeout_s": ls.timeout_s, "held": ls.held, "holding": sorted(ls.holds),
+                    **ls.stats.as_dict(), "held_wall_s": ls.held_wall_s(wall),
+                    "wall_s": wall - self._wall_start if self._wall_start is not None else 0.0,
+                    "mission_start": ls.first_decision_sim}
+
     def stats(self) -> dict:
         with self._lock:
             return {"sim_time": self.sim_time(), "speedup": self.speedup, "vehicles": self.n,
+                    "lockstep": self.lockstep_stats(), "faults_waiting": self.faults.waiting(),
                     "radio": self.radio.stats_dict(), "radio_pending": self.radio.pending(),
                     "ground_bad_frames": self.ground_parser.bad_frames, "handler_errors": self.handler.errors,
                     **self.counters,
@@ -409,6 +442,51 @@ class Stub:
                 sv.killed = True
                 sv.vehicle.kill()
                 log.info("vehicle %d killed at t=%.2f", sv.vehicle.sysid, t)
+                if sv.vehicle.sysid in self.lockstep.holds:
+                    self.lockstep.vehicle_dead(sv.vehicle.sysid, time.monotonic(), t)
+                    log.info("lockstep: vehicle %d's hold released (vehicle dead)", sv.vehicle.sysid)
+                    self._apply_clock(time.monotonic())
+
+    # ------------------------------------------------------------ lockstep
+    def _apply_clock(self, wall: float) -> None:
+        """Hold or resume the sim clock as the lockstep's holds say."""
+        if self._clock is None:
+            return
+        if self.lockstep.held and not self._clock.held:
+            self._clock.hold(wall)
+        elif not self.lockstep.held and self._clock.held:
+            self._clock.resume(wall)
+
+    def _decision_announced(self, sv, deciding: bool, stamp_ms: int) -> None:
+        """Vehicle ``sv``'s agent says it is inside a decision, or done."""
+        wall = time.monotonic()
+        sim = self.sim_time()
+        stamp = stamp_ms / 1000.0
+        plausible = 0.0 <= stamp <= sim + 0.5  # the stub's own clock, as the agent read it
+        started = self.lockstep.first_decision_sim is not None
+        self.lockstep.announced(sv.vehicle.sysid, deciding, wall, sim, stamp if plausible else None)
+        if not started and self.lockstep.first_decision_sim is not None:
+            t0 = self.lockstep.first_decision_sim
+            scheduled = self.faults.start_mission(t0)
+            log.info("mission start at t=%.3f (vehicle %d's first decision)%s", t0, sv.vehicle.sysid,
+                     f"; {len(scheduled)} mission-time faults scheduled" if scheduled else "")
+            self._apply_kills(sim)
+        self._apply_clock(wall)
+
+    def _lockstep_upkeep(self, wall: float) -> None:
+        """Release silent agents' holds; keep heartbeats flowing while the clock is held."""
+        if not self.lockstep.holds:
+            return
+        for sysid in self.lockstep.expire(wall, self.sim_time()):
+            log.warning("lockstep: vehicle %d's agent silent for %.1f s of wall inside a decision: hold released",
+                        sysid, self.lockstep.timeout_s)
+        self._apply_clock(wall)
+        if self._clock.held and wall >= self._next_hold_heartbeat:
+            self._next_hold_heartbeat = wall + HOLD_HEARTBEAT_WALL_S
+            t = self._t
+            for sv in self.vehicles.values():
+                if not sv.vehicle.dead:
+                    self._send_both(sv, lambda enc: telemetry.heartbeat(sv, enc, t))
 
     def _tick(self, t: float) -> None:
         """Advance the world to sim time ``t`` and send whatever is due."""
@@ -489,6 +567,8 @@ class Stub:
         next_tick = 0.0
         try:
             while not self._stop.is_set():
+                with self._lock:
+                    self._lockstep_upkeep(time.monotonic())
                 t = self._clock.sim_at(time.monotonic())
                 with self._lock:
                     if t >= next_tick:
@@ -545,6 +625,10 @@ class Stub:
         for msg in msgs:
             sv.agent.rx += 1
             self.handler.handle(sv, sv.agent, msg)
+            if msg.get_type() == "NAMED_VALUE_INT" and msg.get_srcSystem() == sv.vehicle.sysid:
+                deciding = announced_state(msg.name, msg.value)
+                if deciding is not None:
+                    self._decision_announced(sv, deciding, msg.time_boot_ms)
         self._route_to_ground(sv, msgs)
         self._flush_outbox(sv, self._t)
 

@@ -439,8 +439,10 @@ class AutopilotLink:
         self.link.send(self.link.mav.heartbeat_encode(mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_AUTOPILOT_INVALID,
                                                       0, 0, mav.MAV_STATE_ACTIVE))
 
-    def send_named_int(self, name: str, value: int) -> None:
-        self.link.send(self.link.mav.named_value_int_encode(self.uptime_ms(), name.encode()[:10], int(value)))
+    def send_named_int(self, name: str, value: int, stamp_ms: int | None = None) -> None:
+        """NAMED_VALUE_INT stamped ``stamp_ms`` (e.g. the autopilot's own clock), else our uptime."""
+        stamp = self.uptime_ms() if stamp_ms is None else int(stamp_ms) & 0xFFFFFFFF
+        self.link.send(self.link.mav.named_value_int_encode(stamp, name.encode()[:10], int(value)))
 
     def send_statustext(self, text: str, severity: int = mav.MAV_SEVERITY_INFO) -> None:
         self.link.send(self.link.mav.statustext_encode(severity, text.encode("ascii", "replace")[:50]))

@@ -43,7 +43,7 @@ from swarm_mission.geo import arena_frame
 from swarm_mission.observe.base import NullObserver
 from swarm_mission.planning.params import params_from_config
 from swarm_mission.planning.planner import plan_next_waypoint
-from swarm_mission.protocol import tunnel
+from swarm_mission.protocol import decision, tunnel
 
 log = logging.getLogger("swarm_mission.agent")
 
@@ -51,12 +51,13 @@ PHASE_INDEX = {phase: i for i, phase in enumerate(sm.Phase)}  # MSTATE values (d
 WATCHDOG_MIN_WALL_S = 0.5  # the watchdog never calls a link lost after less wall silence than this
 MAX_SAMPLES_PER_UPDATE = tunnel.SAMPLES_PER_FRAGMENT * 200  # well under the codec's 255 fragments
 STARTUP_TELEMETRY_WAIT_S = 3.0  # wall: first position / landed state before judging "airborne"
-HEARTBEAT_PERIOD_S = 1.0
+HEARTBEAT_PERIOD_S = min(1.0, decision.REFRESH_PERIOD_S)  # also the DECIDING refresh while a decision lasts
 SWARM_HEARTBEAT_PERIOD_S = 2.0
 FOUND_REPEAT_GAP_S = 0.2
 PLAUSIBLE_SIGNAL_FACTOR = 100.0  # a peer's sample beyond this many times planner.max_signal is a lie
 READY_NAME = "SWREADY"  # NAMED_VALUE_INT on the swarm link: this vehicle is at its layer (the start barrier)
 READY_PERIOD_MS = 200  # autopilot ms between READY announcements while waiting
+DECIDING_PHASES = frozenset({sm.Phase.FIRST_DECISION, sm.Phase.PLANNING})  # "inside a decision" (DECIDING = 1)
 
 
 @dataclass(frozen=True)
@@ -87,6 +88,11 @@ class AgentLeg:
 class _PlanRequest:
     request_id: int
     first: bool
+
+
+@dataclass(frozen=True)
+class _DecisionDone:
+    """Queued behind a decision's broadcast: DECIDING = 0 leaves after the plan is on the swarm link."""
 
 
 class MissionAgent:
@@ -138,6 +144,7 @@ class MissionAgent:
         self.ending_journalled = False
         self.stop_requested = False
         self.resumed = False
+        self.deciding = False  # announced DECIDING = 1 and not yet 0 (protocol.decision)
         self._command_tokens: dict[sm.Command, int] = {}
         self._finished = False
         self._events: asyncio.Queue | None = None
@@ -480,6 +487,8 @@ class MissionAgent:
         armed = bool(heartbeat.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
         airborne = self.tracker.airborne(armed, min(0.5, 0.5 * self.rules.altitude_m))
         self.last_mode, self.last_armed, self.connected = mode, armed, True
+        if self.agent_cfg.announce_decisions:  # whatever an earlier run of this agent left open is over
+            self._send_decision(decision.DONE)
         self._event_log(f"connected: {mode}, {'armed' if armed else 'disarmed'}, "
                         f"{'airborne' if airborne else 'on the ground'}")
         self._feed(sm.HeartbeatSeen(mode, armed, airborne))
@@ -508,6 +517,30 @@ class MissionAgent:
         if self.stop_requested and not self._finished and self.state.phase in (
                 sm.Phase.RETURNING, sm.Phase.LANDING, sm.Phase.LANDED):
             self._finish(False, f"stopped by signal: {self.state.phase.value}, the autopilot finishes it")
+        self._announce_decision()
+
+    # ===================================================================== decision announcements
+
+    def _announce_decision(self) -> None:
+        """DECIDING = 1 to our own autopilot as a decision begins (arrival, mission start), 0 once
+        its waypoint is sent and its plan broadcast (protocol.decision). A simulator may hold its
+        clock meanwhile (sitl_stub's lockstep); a real autopilot forwards or ignores it."""
+        deciding = self.state.phase in DECIDING_PHASES and not self._finished
+        if deciding == self.deciding or not self.agent_cfg.announce_decisions:
+            return
+        self.deciding = deciding
+        if deciding:
+            self._send_decision(decision.DECIDING)
+        elif self._outbox is not None and not self._finished:
+            self._outbox.put_nowait(_DecisionDone())  # behind the plan's PeerUpdate
+        else:
+            self._send_decision(decision.DONE)
+
+    def _send_decision(self, value: int) -> None:
+        if self.link is None:
+            return
+        raw = self.tracker.clock.raw_ms
+        self.link.send_named_int(decision.DECIDING_NAME, value, stamp_ms=raw if raw is not None else None)
 
     def _execute(self, action) -> None:
         C = sm.Command
@@ -577,6 +610,9 @@ class MissionAgent:
             return
         self._broadcast_final()
         self._finished = True
+        if self.deciding:  # a decision the mission's end cut short
+            self.deciding = False
+            self._send_decision(decision.DONE)
         self.summary.success, self.summary.reason = success, reason
         self._journal("end", success=success, reason=reason, phase=self.state.phase.value)
         if self.journal is not None:
@@ -754,6 +790,9 @@ class MissionAgent:
             item = await self._outbox.get()
             if item is None:
                 return
+            if isinstance(item, _DecisionDone):
+                self._send_decision(decision.DONE)
+                continue
             if isinstance(item, tunnel.FoundReport):
                 for i in range(repeats):
                     await self.swarm.send(item)
@@ -771,6 +810,8 @@ class MissionAgent:
             self.link.send_heartbeat()
             if self.connected:
                 self.link.send_named_int("MSTATE", PHASE_INDEX[self.state.phase])
+            if self.deciding:  # a long decision is still a live one (protocol.decision.REFRESH_PERIOD_S)
+                self._send_decision(decision.DECIDING)
             if loop.time() >= next_swarm:
                 self.swarm.send_heartbeat()  # the radio port learns where to deliver to us
                 next_swarm = loop.time() + SWARM_HEARTBEAT_PERIOD_S

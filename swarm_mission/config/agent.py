@@ -37,6 +37,8 @@ class AgentSection:
     detector_name: str = "SRC_DET"  # NAMED_VALUE_INT: 1 when the source detector confirms the source
     # --- added for full stack vs fast simulator (issue 6) ---
     start_barrier_s: float = 5.0  # autopilot s an agent at its layer waits for its peers (READY) before starting; 0: off
+    # --- added for lockstep (issue 10) ---
+    announce_decisions: bool = True  # NAMED_VALUE_INT DECIDING 1/0 to the own autopilot around each decision
 
     def _check(self):
         if self.altitude_min_m >= self.altitude_max_m:

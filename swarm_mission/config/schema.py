@@ -152,15 +152,20 @@ class FaultSpec:
 
     kind: Literal["kill", "freeze", "drop", "deny_arm"]
     vehicle: int  # sysid
-    at: float = 0.0  # sim seconds
+    at: float | None = None  # sim seconds from the stub's start (default 0)
+    at_mission: float | None = None  # seconds after the swarm's mission start (instead of ``at``)
     duration: float | None = None
     fraction: float | None = None
 
     def _check(self):
         if self.vehicle < 1 or self.vehicle > 255:
             yield "vehicle", "must be a sysid in 1..255"
-        if self.at < 0:
+        if self.at is not None and self.at < 0:
             yield "at", "must be >= 0"
+        if self.at_mission is not None and self.at_mission < 0:
+            yield "at_mission", "must be >= 0"
+        if self.at is not None and self.at_mission is not None:
+            yield "at_mission", "give at (stub seconds) or at_mission (mission seconds), not both"
         if self.kind == "freeze" and self.duration is None:
             yield "duration", "a freeze needs a duration"
         if self.kind == "drop" and self.fraction is None:

@@ -36,6 +36,9 @@ class SitlSection:
     land_speed_m_s: float = 0.5  # initial LAND_SPEED
     battery_capacity_mah: float = 5200.0
     hover_current_a: float = 12.0  # battery drain while flying (idle current on the ground is 1.5 A)
+    # --- lockstep (issue 10, docs/sitl.md "Lockstep") ---
+    lockstep: bool = True  # the sim clock stands still while any agent announces it is deciding
+    lockstep_timeout_s: float = 5.0  # wall s without a DECIDING refresh: the agent is gone, its hold ends
 
     def _check(self):
         if not 1026 <= self.base_port <= 65000:
@@ -51,6 +54,8 @@ class SitlSection:
         for name in ("max_speed", "max_accel", "max_climb", "physics_hz", "land_speed_m_s", "battery_capacity_mah"):
             if getattr(self, name) <= 0:
                 yield name, "must be > 0"
+        if not self.lockstep_timeout_s > 1.0:
+            yield "lockstep_timeout_s", "must be > 1 (wall seconds; agents refresh a decision every second)"
         if self.vehicles < 0 or self.vehicles > 250:
             yield "vehicles", "must be in 0..250"
         if not 1 <= len(self.signal_name) <= 10:

@@ -109,6 +109,7 @@ class Mission:
         self.crashed: dict[int, bool] = {}
         self.notes: list[str] = []  # what happened, for the report and summary.json
         self.radio: dict = {}
+        self.lockstep: dict = {}  # the stub's lockstep counters, as last polled
         self.sim_time = 0.0
         self.ended_by = ""
         self.base_port = None
@@ -203,6 +204,7 @@ class Mission:
         link = GroundLink(f"udpout:127.0.0.1:{self.base_port - 2}")  # a ground peer of the stub
         watcher = FleetWatcher(link, self.fleet, rate_hz=1.0)
         t_max = self.config.mission.t_max
+        # the limit counts wall time the clock ran: a lockstep hold (agents deciding) costs wall, not sim
         wall_limit = self.req.wall_timeout_s or ((t_max + self.req.end_grace_sim_s + 120.0) / self.speedup + 60.0)
         wall_deadline = time.monotonic() + wall_limit
         next_stats = 0.0
@@ -215,6 +217,7 @@ class Mission:
                     try:
                         stats = request(self.base_port - 1, {"op": "stats"}, timeout=0.5)
                         self.sim_time, self.radio = stats.get("sim_time", self.sim_time), stats.get("radio", {})
+                        self.lockstep = stats.get("lockstep") or self.lockstep
                     except (OSError, ValueError):
                         pass
                 for tail in self.tails.values():
@@ -235,8 +238,10 @@ class Mission:
                 if mission_t > t_max + self.req.end_grace_sim_s:
                     self.ended_by = f"mission time past T_max + {self.req.end_grace_sim_s:g} s"
                     return
-                if now > wall_deadline:
-                    self.ended_by = f"wall-clock limit of {wall_limit:.0f} s"
+                if now - float(self.lockstep.get("held_wall_s") or 0.0) > wall_deadline:
+                    held = self.lockstep.get("held_wall_s") or 0.0
+                    self.ended_by = f"wall-clock limit of {wall_limit:.0f} s" + (
+                        f" (plus {held:.0f} s held by lockstep)" if held else "")
                     return
         finally:
             link.close()
@@ -307,10 +312,15 @@ class Mission:
     def write_summary(self, wall_s: float, interrupted: bool, sim_start) -> dict:
         from .recording import merge_agent_recordings
 
-        rrd, rrd_note = merge_agent_recordings(self.run_dir, self.sysids, self.config)
+        lockstep = self._lockstep_report(wall_s)
+        rrd, rrd_note = merge_agent_recordings(self.run_dir, self.sysids, self.config,
+                                               events=self._lockstep_events())
         sim_elapsed = self.sim_time - (sim_start or 0.0)
         extra = {"speedup": self.speedup, "wall_s": wall_s, "sim_time_s": self.sim_time,
+                 # achieved: sim seconds per wall second over the whole run; with lockstep the
+                 # speedup is a ceiling the clock reaches only while no agent is deciding
                  "real_time_factor": sim_elapsed / wall_s if wall_s > 0 else None,
+                 "lockstep": lockstep,
                  "in_process": self.req.in_process, "ended_by": self.ended_by, "interrupted": interrupted,
                  "crashed_agents": sorted(s for s, c in self.crashed.items() if c), "notes": self.notes,
                  "radio": self.radio, "rrd": str(rrd) if rrd else None, "rrd_note": rrd_note,
@@ -319,6 +329,29 @@ class Mission:
         summary = build_summary(self.config, self.run_dir, self.sysids, self.exit_codes, self.crashed, ground, extra)
         (self.run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
         return summary
+
+    def _lockstep_report(self, wall_s: float) -> dict:
+        """summary.json's ``lockstep``: on or off, how much wall time the clock was held, how many
+        decisions held it and how many holds had to be released for a dead or silent agent."""
+        ls = self.lockstep
+        enabled = bool(ls.get("enabled", self.config.sitl.lockstep))
+        released = ls.get("released") or {}
+        held = float(ls.get("held_wall_s") or 0.0)
+        return {"enabled": enabled, "held_wall_s": held, "held_fraction": held / wall_s if wall_s > 0 else None,
+                "decisions_held": ls.get("decisions", 0), "longest_hold_wall_s": ls.get("longest_hold_wall_s"),
+                "released_vehicle_dead": released.get("vehicle dead", 0),
+                "released_silent": released.get("silent", 0),
+                "late_sim_s_mean": (ls["late_sim_s_total"] / ls["decisions"]) if ls.get("decisions") else None,
+                "late_sim_s_max": ls.get("late_sim_s_max"), "releases": ls.get("events", []),
+                "mission_start_sim_s": ls.get("mission_start")}
+
+    def _lockstep_events(self) -> list[tuple[float, str, int]]:
+        """(mission time, text, vehicle) for the recording: each hold released for a dead or silent agent."""
+        start = self.lockstep.get("mission_start") or 0.0
+        return [(float(e["sim_time"]) - start,
+                 f"lockstep: vehicle {e['vehicle']}'s hold released ({e['reason']}) after "
+                 f"{e['held_wall_s']:.1f} s of wall", int(e["vehicle"]))
+                for e in self.lockstep.get("events", [])]
 
     # ------------------------------------------------------------------ for the display
     def vehicle_rows(self) -> list[dict]:

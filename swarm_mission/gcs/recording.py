@@ -37,8 +37,9 @@ def agent_command_options() -> set[str]:
     return set()
 
 
-def merge_agent_recordings(run_dir: Path, sysids, config=None) -> tuple[Path | None, str]:
-    """Merge whatever agent recordings exist into ``run_dir/mission.rrd``: (path or None, a note)."""
+def merge_agent_recordings(run_dir: Path, sysids, config=None, events=()) -> tuple[Path | None, str]:
+    """Merge whatever agent recordings exist into ``run_dir/mission.rrd``: (path or None, a note).
+    ``events``: (mission time, text, vehicle) the ground station adds to the event log."""
     paths = [p for p in (agent_rrd(run_dir, s) for s in sysids) if p.exists() and p.stat().st_size > 0]
     if not paths:
         return None, "no agent wrote a recording (agent processes need an --rrd option; --in-process records)"
@@ -53,7 +54,7 @@ def merge_agent_recordings(run_dir: Path, sysids, config=None) -> tuple[Path | N
         truth = SignalField(config.world)
     out = Path(run_dir) / "mission.rrd"
     try:
-        merged = merge_recordings(paths, out, truth=truth)
+        merged = merge_recordings(paths, out, truth=truth, events=events)
     except (ValueError, OSError) as exc:
         return None, f"merging {len(paths)} recordings failed: {exc}"
     missing = len(list(sysids)) - len(paths)

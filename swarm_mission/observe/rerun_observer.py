@@ -98,6 +98,14 @@ def log_arena(stream: rr.RecordingStream, arena) -> None:
                                         draw_order=layout.DRAW_ARENA), static=True)
 
 
+def log_events(stream: rr.RecordingStream, events, *, kind: str = "lockstep", level: str = "WARN") -> None:
+    """Lines of the event log from outside the agents: (mission time, text, vehicle or None)."""
+    for t, text, vehicle in events:
+        stream.set_time(layout.MISSION_TIME, duration=float(t))
+        extra = {"kind": kind} if vehicle is None else {"kind": kind, "vehicle": int(vehicle)}
+        stream.log(layout.EVENTS, rr.TextLog(text, level=level), rr.AnyValues(**extra))
+
+
 def log_truth(stream: rr.RecordingStream, truth: Any, *, grid: int = 100, value_range=None) -> None:
     """Ground truth (simulation only), static: the true field as an image in metres, the source as its ε-disc.
 

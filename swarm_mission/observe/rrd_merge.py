@@ -17,7 +17,7 @@ from typing import Any, Iterable
 from rerun.chunk import LazyChunkStream, RrdReader
 
 from . import rerun_layout as layout
-from .rerun_observer import log_arena, log_frames, log_truth, open_recording
+from .rerun_observer import log_arena, log_events, log_frames, log_truth, open_recording
 
 
 @dataclass(frozen=True)
@@ -39,11 +39,12 @@ def recording_identity(path: str | Path) -> tuple[str, str]:
 
 
 def merge_recordings(paths: Iterable[str | Path], out_path: str | Path, *, truth: Any = None,
-                     blueprint: bool = True, compact: bool = True) -> MergedRecording:
+                     blueprint: bool = True, compact: bool = True, events=()) -> MergedRecording:
     """Merge ``paths`` (files of one recording id) into ``out_path``.
 
     ``truth``: the ground-truth field (a ``sitl_stub.world.SignalField``; simulation only) to add
-    as static ``world/truth/*`` entities, with the arena. Raises ``ValueError`` if the inputs
+    as static ``world/truth/*`` entities, with the arena. ``events``: (mission time, text, vehicle)
+    lines added to the event log (what the ground station saw, e.g. lockstep releases). Raises ``ValueError`` if the inputs
     belong to different recordings or the output is one of them.
     """
     paths = [Path(p) for p in paths]
@@ -70,6 +71,8 @@ def merge_recordings(paths: Iterable[str | Path], out_path: str | Path, *, truth
             log_arena(out, arena)
             log_truth(out, truth)
         out.send_chunks(chunks)
+        if events:
+            log_events(out, events)
         if blueprint:
             out.send_blueprint(layout.mission_blueprint(vehicles, arena=arena))
     finally:

@@ -32,6 +32,10 @@ def register(subparsers) -> None:
                         help="where the stub also sends ground traffic, e.g. a QGC (default sitl.ground_url; '' none)")
     parser.add_argument("--timeout", type=float, metavar="S", help="wall-clock limit (default from T_max and speedup)")
     parser.add_argument("--no-display", action="store_true", help="no live table, a line per event instead")
+    parser.add_argument("--lockstep", action=argparse.BooleanOptionalAction, default=None,
+                        help="hold the sim clock while an agent decides, so planning takes no simulated time "
+                             "(default sitl.lockstep, on); --no-lockstep: the planning hover shows, as on real "
+                             "hardware, and grows with the speedup and the host's load")
     parser.set_defaults(func=run)
 
 
@@ -43,13 +47,17 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--vehicles must be in 1..250")
     if args.speedup is not None and args.speedup <= 0:
         raise UserError("--speedup must be > 0")
-    request = SimRequest(config_path=Path(args.config), overrides=list(args.overrides), vehicles=args.vehicles,
+    overrides = list(args.overrides)
+    if args.lockstep is not None:
+        overrides.append(f"sitl.lockstep={'true' if args.lockstep else 'false'}")
+    request = SimRequest(config_path=Path(args.config), overrides=overrides, vehicles=args.vehicles,
                          speedup=args.speedup, out_dir=Path(args.out) if args.out else None,
                          in_process=args.in_process, base_port=args.base_port, ground_url=args.ground,
                          wall_timeout_s=args.timeout)
     mission = Mission(request)
     live = not args.no_display and sys.stdout.isatty()
-    print(f"sim: {mission.config.name}, {mission.vehicles} vehicles, speedup {mission.speedup:g}, "
+    pace = "lockstep" if mission.config.sitl.lockstep else "no lockstep"
+    print(f"sim: {mission.config.name}, {mission.vehicles} vehicles, speedup {mission.speedup:g} ({pace}), "
           f"{'agents in one process' if args.in_process else 'one process per agent'} -> {mission.run_dir}",
           flush=True)
     try:
@@ -117,8 +125,15 @@ def _report(s: dict, mission) -> None:
              if s["found"] and s["t_found"] is not None else ("found" if s["found"] else "NOT found"))
     rmse = f"{s['mapping_rmse']:.4f}" if s["mapping_rmse"] is not None else "-"
     rtf = f"{s['real_time_factor']:.1f}x" if s["real_time_factor"] else "-"
+    ls = s.get("lockstep") or {}
+    held = (f" (lockstep: clock held {ls['held_wall_s']:.1f} s of wall for {ls['decisions_held']} decisions)"
+            if ls.get("enabled") else " (no lockstep)")
     print(f"sim: {found}; delta={rmse}; decisions={s['decisions']}; wall {s['wall_s']:.1f} s, "
-          f"real-time factor {rtf}; ended: {s['ended_by']}")
+          f"real-time factor {rtf} of {s['speedup']:g}x{held}; ended: {s['ended_by']}")
+    forced = (ls.get("released_vehicle_dead") or 0) + (ls.get("released_silent") or 0)
+    if forced:
+        print(f"  lockstep: {forced} holds released without the agent's word "
+              f"({ls.get('released_vehicle_dead', 0)} vehicle dead, {ls.get('released_silent', 0)} agent silent)")
     for v in s["per_vehicle"]:
         crash = " CRASHED" if v["crashed"] else ""
         why = f": {v['reason']}" if v.get("success") is False and v.get("reason") else ""

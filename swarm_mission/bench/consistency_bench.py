@@ -1,0 +1,180 @@
+"""``swarm-mission bench consistency``: the full stack against the fast simulator, seed by seed.
+
+For each seed, the fast simulator (``sim.engine.simulate``) and ``swarm-mission sim`` (sitl_stub +
+one agent per vehicle over UDP) on the same config, at each speedup asked for, optionally with
+CPU-bound processes running beside it (``--load N``: N × ``python -c "while True: pass"``). Prints
+one JSON document: per speedup the found rate, τ per seed, the median τ and its distance from
+the fast simulator's, and what lockstep did (held wall time, achieved real-time factor, how late
+the agents' announcements reached the stub). The tolerance (docs/performance.md): the same found
+rate and the median τ within 0.15.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_CONFIG = ROOT / "configs" / "case1.toml"
+TAU_TOLERANCE = 0.15
+# Only the wall time of a run: RTL climbs to RTL_ALT (15 m) in a 2.4 m arena before flying home at
+# 0.1 m/s; nothing measured here happens after the source is found.
+DEFAULT_SETS = ("sitl.rtl_alt_m=3",)
+
+
+def parse_seeds(text: str) -> list[int]:
+    seeds: list[int] = []
+    for part in text.split(","):
+        if "-" in part:
+            a, b = part.split("-", 1)
+            seeds += list(range(int(a), int(b) + 1))
+        elif part.strip():
+            seeds.append(int(part))
+    return seeds
+
+
+def fast_results(config_path: Path, seeds, vehicles: int | None, sets) -> list[dict]:
+    from swarm_mission.config import load_config
+    from swarm_mission.sim.engine import simulate
+
+    rows = []
+    for seed in seeds:
+        extra = [f"mission.robots={vehicles}"] if vehicles else []
+        r = simulate(load_config(config_path, [*sets, *extra, f"mission.seed={seed}"]), mapping="none")
+        rows.append({"seed": seed, "found": r.found, "tau": r.tau, "t_found": r.t_found,
+                     "decisions": sum(p.decisions for p in r.per_robot)})
+    return rows
+
+
+def full_stack(config_path: Path, seed: int, speedup: float, vehicles: int | None, sets, out: Path,
+               lockstep: bool, in_process: bool, timeout_s: float) -> dict:
+    from swarm_mission.gcs.orchestrator import CLI
+
+    base = random.randrange(20000, 59000, 100)
+    argv = [sys.executable, *CLI, "sim", str(config_path), "--out", str(out), "--ground", "", "--no-display",
+            "--base-port", str(base), "--speedup", str(speedup), "--set", f"mission.seed={seed}",
+            "--set", f"sitl.seed={seed}", "--lockstep" if lockstep else "--no-lockstep"]
+    if vehicles:
+        argv += ["--vehicles", str(vehicles)]
+    if in_process:
+        argv.append("--in-process")
+    for s in sets:
+        argv += ["--set", s]
+    started = time.monotonic()
+    proc = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=timeout_s)
+    wall = time.monotonic() - started
+    try:
+        s = json.loads((out / "summary.json").read_text())
+    except (OSError, ValueError):
+        return {"seed": seed, "error": (proc.stdout + proc.stderr)[-500:], "rc": proc.returncode}
+    ls = s.get("lockstep") or {}
+    per = s.get("per_vehicle") or []
+    planning = [t for v in per for t in v.get("planning_ms") or []]
+    return {"seed": seed, "rc": proc.returncode, "found": s["found"], "tau": s["tau"], "t_found": s["t_found"],
+            "decisions": s["decisions"], "wall_s": round(wall, 2), "real_time_factor": s.get("real_time_factor"),
+            "held_wall_s": ls.get("held_wall_s"), "held_fraction": ls.get("held_fraction"),
+            "late_sim_s_mean": ls.get("late_sim_s_mean"), "late_sim_s_max": ls.get("late_sim_s_max"),
+            "released_silent": ls.get("released_silent"), "released_vehicle_dead": ls.get("released_vehicle_dead"),
+            "planning_ms_median": statistics.median(planning) if planning else None,
+            "mission_start_spread_s": s.get("mission_start_spread_s"), "crashed_agents": s.get("crashed_agents"),
+            "ended_by": s.get("ended_by")}
+
+
+def summarize(rows: list[dict], fast: list[dict]) -> dict:
+    found = [r for r in rows if r.get("found")]
+    taus = [r["tau"] for r in found if r.get("tau") is not None]
+    fast_taus = [r["tau"] for r in fast if r["found"]]
+    median = statistics.median(taus) if taus else None
+    fast_median = statistics.median(fast_taus) if fast_taus else None
+    same_found = [bool(r.get("found")) for r in rows] == [r["found"] for r in fast]
+    delta = None if median is None or fast_median is None else median - fast_median
+    return {"found": f"{len(found)}/{len(rows)}", "same_found_as_fast": same_found,
+            "tau": [None if r.get("tau") is None else round(r["tau"], 4) for r in rows],
+            "tau_median": median, "tau_median_minus_fast": delta,
+            "within_tolerance": bool(same_found and delta is not None and abs(delta) <= TAU_TOLERANCE),
+            "real_time_factor_median": _median(r.get("real_time_factor") for r in rows),
+            "held_fraction_median": _median(r.get("held_fraction") for r in rows),
+            "late_sim_s_mean_median": _median(r.get("late_sim_s_mean") for r in rows),
+            "planning_ms_median": _median(r.get("planning_ms_median") for r in rows),
+            "runs": rows}
+
+
+def _median(values):
+    vals = [v for v in values if v is not None]
+    return statistics.median(vals) if vals else None
+
+
+def start_load(n: int) -> list[subprocess.Popen]:
+    return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
+
+
+def stop_load(procs) -> None:
+    for p in procs:
+        p.kill()
+    for p in procs:
+        p.wait()
+
+
+def run(args) -> dict:
+    seeds = parse_seeds(args.seeds)
+    speedups = [float(s) for s in args.speedups.split(",")]
+    sets = [*DEFAULT_SETS, *args.overrides]
+    fast = fast_results(args.config, seeds, args.vehicles, sets)
+    load = start_load(args.load)
+    report = {"config": str(args.config), "seeds": seeds, "vehicles": args.vehicles, "lockstep": args.lockstep,
+              "in_process": args.in_process, "cpu_hogs": args.load, "sets": sets, "cpus": os.cpu_count(),
+              "loadavg_start": os.getloadavg()[0], "tolerance": TAU_TOLERANCE,
+              "fast": {"tau": [r["tau"] for r in fast], "found": [r["found"] for r in fast],
+                       "tau_median": _median(r["tau"] for r in fast if r["found"])}}
+    try:
+        with tempfile.TemporaryDirectory(prefix="consistency-") as tmp:
+            for speedup in speedups:
+                rows = []
+                for seed in seeds:
+                    out = Path(tmp) / f"x{speedup:g}-s{seed}"
+                    rows.append(full_stack(args.config, seed, speedup, args.vehicles, sets, out, args.lockstep,
+                                           args.in_process, args.run_timeout))
+                    print(f"  {speedup:g}x seed {seed}: {json.dumps(rows[-1])[:200]}", file=sys.stderr, flush=True)
+                report[f"{speedup:g}x"] = summarize(rows, fast)
+    finally:
+        stop_load(load)
+    report["loadavg_end"] = os.getloadavg()[0]
+    return report
+
+
+def register(sub) -> None:
+    parser = sub.add_parser("consistency", help="full stack vs fast simulator over seeds and speedups (JSON)")
+    parser.add_argument("--config", type=Path, default=DEFAULT_CONFIG)
+    parser.add_argument("--seeds", default="0-4", help="e.g. 0-4 or 0,2,5 (default 0-4)")
+    parser.add_argument("--speedups", default="5,20,50", help="comma-separated (default 5,20,50)")
+    parser.add_argument("--vehicles", "-n", type=int, default=None, help="default: mission.robots")
+    parser.add_argument("--load", type=int, default=0, metavar="N", help="CPU-bound processes running beside it")
+    parser.add_argument("--lockstep", action=argparse_bool(), default=True, help="(default on)")
+    parser.add_argument("--in-process", action="store_true", help="agents as tasks of one process")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--run-timeout", type=float, default=600.0, help="wall s per full-stack run")
+    parser.add_argument("--json", type=Path, help="also write the report here")
+    parser.set_defaults(func=main)
+
+
+def argparse_bool():
+    import argparse
+
+    return argparse.BooleanOptionalAction
+
+
+def main(args) -> int:
+    report = run(args)
+    text = json.dumps(report, indent=1)
+    print(text)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(text + "\n")
+    return 0
