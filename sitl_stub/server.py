@@ -208,6 +208,8 @@ class Stub:
             return
         wall = time.monotonic()
         self._clock = SimClock(self.speedup, wall)
+        if self.lockstep.enabled:
+            self._clock.cap_at(0.0, wall)  # the first tick (t = 0) comes first
         self._wall_start = wall
         epoch = time.time() if self._epoch is None else self._epoch
         sel = selectors.DefaultSelector()
@@ -560,10 +562,18 @@ class Stub:
                 continue
             send_to(rv.swarm_sock, data, rv.swarm_addr)
 
+    def _tick_dt(self) -> float:
+        """Sim seconds between ticks. Lockstep: the physics step itself, whatever the speedup (the
+        clock waits for the loop: sitl.physics_hz fixes the world's granularity, the host only the
+        achieved speed). Without: one tick per physics step, but at most one per 5 ms of wall."""
+        physics = 1.0 / self.config.sitl.physics_hz
+        return physics if self.lockstep.enabled else max(physics, 0.005 * self.speedup)
+
     def _serve(self) -> None:
-        # One tick (physics + due messages for every vehicle) per tick_dt of sim time, but never more
-        # often than every 5 ms of wall time; radio deliveries are served on their own due times.
-        tick_dt = max(1.0 / self.config.sitl.physics_hz, 0.005 * self.speedup)
+        # One tick (physics + due messages for every vehicle) per tick_dt of sim time; radio
+        # deliveries are served on their own due times. Under lockstep sim time is capped at the next
+        # tick until that tick has been computed.
+        tick_dt = self._tick_dt()
         next_tick = 0.0
         try:
             while not self._stop.is_set():
@@ -573,8 +583,10 @@ class Stub:
                 with self._lock:
                     if t >= next_tick:
                         self._tick(t)
-                        tick_dt = max(1.0 / self.config.sitl.physics_hz, 0.005 * self.speedup)
+                        tick_dt = self._tick_dt()
                         next_tick = max(next_tick + tick_dt, t)
+                        if self.lockstep.enabled:
+                            self._clock.cap_at(next_tick, time.monotonic())
                     self._deliver_radio(t)
                     nxt = next_tick
                     nd = self.radio.next_due()
