@@ -474,6 +474,10 @@ class MissionAgent:
             self._finish(False, "stopped before the vehicle answered")
             return
         heartbeat = waiting.result()  # raises ConnectError when the vehicle never answered
+        if self.agent_cfg.announce_decisions:
+            # a decision an earlier run of this agent left open is over: a simulator holding its clock
+            # for it lets time run again, before we wait for telemetry below
+            self._send_decision(decision.DONE)
         self.swarm.send_heartbeat()
         rates = {mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: a.position_rate_hz, mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 2.0,
                  mav.MAVLINK_MSG_ID_SYS_STATUS: 1.0}
@@ -487,8 +491,6 @@ class MissionAgent:
         armed = bool(heartbeat.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
         airborne = self.tracker.airborne(armed, min(0.5, 0.5 * self.rules.altitude_m))
         self.last_mode, self.last_armed, self.connected = mode, armed, True
-        if self.agent_cfg.announce_decisions:  # whatever an earlier run of this agent left open is over
-            self._send_decision(decision.DONE)
         self._event_log(f"connected: {mode}, {'armed' if armed else 'disarmed'}, "
                         f"{'airborne' if airborne else 'on the ground'}")
         self._feed(sm.HeartbeatSeen(mode, armed, airborne))
@@ -766,15 +768,16 @@ class MissionAgent:
             t = self.tracker.mission_time()
             decision_index = 0 if request.first else max(1, self.decisions)
             try:
-                plan = await asyncio.to_thread(
-                    plan_next_waypoint, position, X, y, peer_plans, self.params, t, self.rng,
+                plan, cpu_ms = await asyncio.to_thread(
+                    _plan_on_thread, position, X, y, peer_plans, self.params, t, self.rng,
                     robot_index=self.robot_index, n_robots=self.config.mission.robots, decision_index=decision_index,
                     warm_start=self.warm_start, clock=time.perf_counter)
             except Exception as exc:  # a degenerate GP, a planner bug: the state machine retries, then RTL
                 log.warning("agent %d: planning failed", self.sysid, exc_info=True)
                 self._post(sm.PlanFailed(request.request_id, f"{type(exc).__name__}: {exc}"))
                 continue
-            self.planning.add(plan.timings_ms.get("total", math.nan), plan.first_decision)
+            self.planning.add(plan.timings_ms.get("total", math.nan), plan.first_decision, cpu_ms,
+                              getattr(plan, "samples_used", None))
             if not plan.first_decision and hasattr(self.observer, "on_model"):  # optional (the Rerun GP images)
                 self._observe("on_model", self.sysid, t, X, y, plan.hyper)
             self.warm_start = plan.hyper
@@ -878,6 +881,13 @@ class MissionAgent:
             s.signing = signing
         if self.journal is not None:
             s.journal = {**(s.journal or {}), "written": self.journal.written, "errors": self.journal.errors}
+
+
+def _plan_on_thread(*args, **kwargs):
+    """plan_next_waypoint on the worker thread, with that thread's CPU time (ms)."""
+    cpu0 = time.thread_time()
+    plan = plan_next_waypoint(*args, **kwargs)
+    return plan, (time.thread_time() - cpu0) * 1000.0
 
 
 @dataclass(frozen=True)

@@ -8,23 +8,32 @@ from dataclasses import asdict, dataclass, field
 
 @dataclass
 class PlanningTimes:
-    """Wall-clock planning times (ms) of every decision."""
+    """Planning times (ms) of every decision: wall, and CPU time of the planning thread (the part
+    that is the planner's own cost; wall − CPU is waiting for a core or the GIL), with the number
+    of samples each decision's GP used (to compare with ``bench planner`` at the same N)."""
 
     times_ms: list = field(default_factory=list)
+    cpu_ms: list = field(default_factory=list)
+    samples: list = field(default_factory=list)
     first_decisions: int = 0
 
-    def add(self, total_ms: float, first: bool) -> None:
+    def add(self, total_ms: float, first: bool, cpu_ms: float = math.nan, samples: int | None = None) -> None:
         if math.isfinite(total_ms):
             self.times_ms.append(float(total_ms))
+            self.cpu_ms.append(round(float(cpu_ms), 2) if math.isfinite(cpu_ms) else None)
+            self.samples.append(samples)
         self.first_decisions += int(first)
 
     def as_dict(self) -> dict:
         t = sorted(self.times_ms)
         if not t:
             return {"count": 0, "first_decisions": self.first_decisions}
+        cpu = sorted(c for c in self.cpu_ms if c is not None)
         return {"count": len(t), "first_decisions": self.first_decisions, "mean_ms": sum(t) / len(t),
-                "median_ms": t[len(t) // 2], "max_ms": t[-1], "total_ms": sum(t), "times_ms": [round(v, 2) for v in
-                                                                                               self.times_ms]}
+                "median_ms": t[len(t) // 2], "max_ms": t[-1], "total_ms": sum(t),
+                "cpu_median_ms": cpu[len(cpu) // 2] if cpu else None,
+                "times_ms": [round(v, 2) for v in self.times_ms], "cpu_ms": list(self.cpu_ms),
+                "samples": list(self.samples)}
 
 
 @dataclass

@@ -199,8 +199,6 @@ class Mission:
 
     # ------------------------------------------------------------------ watching
     def watch(self, on_tick=None) -> None:
-        from sitl_stub.control import request
-
         link = GroundLink(f"udpout:127.0.0.1:{self.base_port - 2}")  # a ground peer of the stub
         watcher = FleetWatcher(link, self.fleet, rate_hz=1.0)
         t_max = self.config.mission.t_max
@@ -214,12 +212,7 @@ class Mission:
                 now = time.monotonic()
                 if now >= next_stats:
                     next_stats = now + 0.5
-                    try:
-                        stats = request(self.base_port - 1, {"op": "stats"}, timeout=0.5)
-                        self.sim_time, self.radio = stats.get("sim_time", self.sim_time), stats.get("radio", {})
-                        self.lockstep = stats.get("lockstep") or self.lockstep
-                    except (OSError, ValueError):
-                        pass
+                    self._poll_stats()
                 for tail in self.tails.values():
                     tail.poll()
                 self._check_agents()
@@ -245,6 +238,19 @@ class Mission:
                     return
         finally:
             link.close()
+
+    def _poll_stats(self) -> None:
+        """The stub's sim time, radio and lockstep counters (control interface); kept if it does not answer."""
+        if self.base_port is None or self.stub_name not in self.procs.children:
+            return
+        from sitl_stub.control import request
+
+        try:
+            stats = request(self.base_port - 1, {"op": "stats"}, timeout=0.5)
+        except (OSError, ValueError):
+            return
+        self.sim_time, self.radio = stats.get("sim_time", self.sim_time), stats.get("radio", self.radio)
+        self.lockstep = stats.get("lockstep") or self.lockstep
 
     def _check_agents(self) -> None:
         for name in self.agent_names():
@@ -296,8 +302,9 @@ class Mission:
         while this runs must not cut it short: SIGINT is ignored until everything is reaped."""
         old = signal.signal(signal.SIGINT, signal.SIG_IGN) if _main_thread() else None
         try:
-            self.procs.stop_all([self.agent_names(), [n for n in self.procs.children if n.startswith(STUB)]],
-                                self.req.stop_grace_s)
+            self.procs.stop_all([self.agent_names()], self.req.stop_grace_s)
+            self._poll_stats()  # the stub's last word (lockstep, radio) once every agent is gone
+            self.procs.stop_all([[n for n in self.procs.children if n.startswith(STUB)]], self.req.stop_grace_s)
         finally:
             if old is not None:
                 signal.signal(signal.SIGINT, old)
@@ -343,6 +350,7 @@ class Mission:
                 "released_silent": released.get("silent", 0),
                 "late_sim_s_mean": (ls["late_sim_s_total"] / ls["decisions"]) if ls.get("decisions") else None,
                 "late_sim_s_max": ls.get("late_sim_s_max"), "releases": ls.get("events", []),
+                "holding_at_end": ls.get("holding", []),
                 "mission_start_sim_s": ls.get("mission_start")}
 
     def _lockstep_events(self) -> list[tuple[float, str, int]]:

@@ -70,6 +70,7 @@ def vehicle_entry(sysid: int, summary: dict | None, state, n_obs: int, rmse: flo
     tunnel = s.get("tunnel") or {}
     commands = s.get("commands") or {}
     planning = (s.get("planning") or {}).get("times_ms") or []
+    cpu = [c for c in (s.get("planning") or {}).get("cpu_ms") or [] if c is not None]
     end = (state.end or {}) if state is not None else {}
     return {
         "sysid": sysid,
@@ -91,6 +92,10 @@ def vehicle_entry(sysid: int, summary: dict | None, state, n_obs: int, rmse: flo
         "planning_ms": [float(v) for v in planning],
         "planning_ms_median": median(planning),
         "planning_ms_p95": percentile(planning, 95.0),
+        # the planning thread's CPU time: the planner's own cost (wall − CPU: waiting for a core)
+        "planning_cpu_ms": [float(v) for v in cpu],
+        "planning_cpu_ms_median": median(cpu),
+        "planning_samples": (s.get("planning") or {}).get("samples") or [],
         "observations": s.get("observations_total", n_obs),
         "observations_own": s.get("observations_own"),
         "observations_journalled": n_obs,
@@ -110,7 +115,7 @@ def build_summary(config, run_dir: Path, sysids, exit_codes: dict, crashed: dict
     from sitl_stub.world import SignalField
 
     grid, truth = SignalField(config.world).grid(GRID_SIZE)
-    vehicles, rmses, planning, finds = [], [], [], []
+    vehicles, rmses, planning, planning_cpu, finds = [], [], [], [], []
     mission_starts = []
     for sysid in sysids:
         directory = agent_dir(run_dir, sysid)
@@ -128,6 +133,7 @@ def build_summary(config, run_dir: Path, sysids, exit_codes: dict, crashed: dict
         if rmse is not None:
             rmses.append(rmse)
         planning += entry["planning_ms"]
+        planning_cpu += entry["planning_cpu_ms"]
         # each agent's mission time starts at its own takeoff; the sim clock is common to all
         if entry["found_by"] == sysid and entry["t_found"] is not None and start_ms is not None:
             finds.append((start_ms / 1000.0 + float(entry["t_found"]), sysid))
@@ -150,6 +156,7 @@ def build_summary(config, run_dir: Path, sysids, exit_codes: dict, crashed: dict
         "decisions": int(sum(decisions)) if decisions else None,
         "planning_ms_median": median(planning),
         "planning_ms_p95": percentile(planning, 95.0),
+        "planning_cpu_ms_median": median(planning_cpu),
         "max_samples": int(max(samples)) if samples else None,
         "robots": len(list(sysids)),
         "variant": config.planner.variant,

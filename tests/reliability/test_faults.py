@@ -4,9 +4,10 @@ injected through sitl_stub's fault controls (the control interface at run time, 
 in the mission config), Case 1 with fixed seeds, and checked on what the run leaves behind: the
 orchestrator's summary.json, each agent's journal and summary, the merged recording, the CLI's output.
 
-Timing on a shared 2-core machine is load-sensitive (planning wall time × speedup = sim time), so
-the assertions are about outcomes (found or not, who, counts, orderings, windows a few seconds
-wide), not tight timings. Each test prints its measured outcome as a ``FAULT-MATRIX`` line
+Lockstep is on (the default): the stub's clock holds while an agent decides, so planning wall
+time and the host's load do not leak into sim time, and faults are scheduled in mission time
+(``at_mission``) where the fault is about the mission. The assertions are still about outcomes
+(found or not, who, counts, orderings, windows a few seconds wide), not tight timings. Each test prints its measured outcome as a ``FAULT-MATRIX`` line
 (``pytest -s``; ``FAULT_MATRIX_OUT=file.jsonl`` also collects them).
 """
 
@@ -52,32 +53,40 @@ def _recorded_events(run_dir):
 PEER_TIMEOUT_S = 10.0
 
 
+KILL_AT_MISSION_S = 12.0  # every agent has made two or three decisions (legs of ≤ 5 s from t = 0)
+
+
 @pytest.mark.timeout(150)
 def test_two_of_five_vehicles_killed_the_rest_find_the_source_and_the_dead_plans_expire(tmp_path):
-    """Vehicles 4 and 5 die (stub ``kill``) once every agent has made two decisions. The three
-    survivors find the source. In their journals (``plan`` records list the peers whose plans each
-    decision used) a dead peer's plan shapes their decisions before the kill and while it has been
-    silent for less than ``agent.peer_timeout_s``, and none after that."""
+    """Vehicles 4 and 5 die (stub ``kill``, ``[[faults]] at_mission``) 12 s into the mission, after
+    every agent's first decisions. The three survivors find the source. In their journals (``plan``
+    records list the peers whose plans each decision used) a dead peer's plan shapes their
+    decisions before the kill and while it has been silent for less than ``agent.peer_timeout_s``,
+    and none after that. Under lockstep no hold outlives a dead vehicle."""
     out = tmp_path / "run"
     dead, alive = (4, 5), (1, 2, 3)
+    faults = ", ".join(f'{{kind="kill", vehicle={d}, at_mission={KILL_AT_MISSION_S:g}}}' for d in dead)
     # the dead vehicles' agents hold (their autopilot link is gone for good) until the orchestrator
     # ends the mission at T_max + end_grace_sim_s and stops them (SIGTERM: an RTL that cannot go out)
-    run = Run(out, vehicles=5, speedup=SPEEDUP, overrides=[f"agent.peer_timeout_s={PEER_TIMEOUT_S:g}"],
+    run = Run(out, vehicles=5, speedup=SPEEDUP, overrides=[f"agent.peer_timeout_s={PEER_TIMEOUT_S:g}",
+                                                           f"faults=[{faults}]"],
               end_grace_sim_s=45.0, stop_grace_s=20.0)
-    killed_at = {}
-
-    def kill(r):
-        for s in dead:
-            killed_at[s] = r.fault("kill", s)[1]
-
-    run.when(lambda r: r.all_decided(2), kill, "kill 4 and 5")
     s = run.run()
 
     assert s["found"] and s["finder"] in alive, (s["found"], s["finder"], s["notes"])
     for sysid in alive:
         v = _vehicle(s, sysid)
         assert v["final_state"] == "done" and v["success"] and v["exit_code"] == 0, v
-    t_kill_lo, t_kill_hi = min(killed_at.values()), max(killed_at.values()) + 0.2  # + the request's trip
+    lockstep = s["lockstep"]
+    assert lockstep["enabled"] and lockstep["decisions_held"] >= sum(_vehicle(s, v)["decisions"] for v in alive)
+    # no hold outlived its vehicle: a dead vehicle's open hold went at the kill, none waited for silence
+    assert lockstep["released_silent"] == 0 and lockstep["holding_at_end"] == [], lockstep
+    assert {e["vehicle"] for e in lockstep["releases"]} <= set(dead), lockstep["releases"]
+    assert all(e["reason"] == "vehicle dead" for e in lockstep["releases"]), lockstep["releases"]
+    # the kill came at the mission time asked for: the stub's mission start is the agents' t = 0
+    stub_start = lockstep["mission_start_sim_s"]
+    assert abs(stub_start - s["mission_start_sim_s"]) < 0.05, (stub_start, s["mission_start_sim_s"])
+    t_kill_lo = t_kill_hi = stub_start + KILL_AT_MISSION_S
     expiry = {}
     for sysid in alive:
         records = journal(out, sysid)
@@ -118,6 +127,7 @@ def test_two_of_five_vehicles_killed_the_rest_find_the_source_and_the_dead_plans
         assert a["link_losses"] == 1 and any("link lost" in e for e in a["events"]), a["events"]
     report("kill 2 of 5", tau=s["tau"], t_found=s["t_found"], finder=s["finder"],
            t_kill=t_kill_lo - s["mission_start_sim_s"], peer_timeout_s=PEER_TIMEOUT_S,
+           holds_released_dead=lockstep["released_vehicle_dead"], held_wall_s=lockstep["held_wall_s"],
            seconds_after_the_kill=expiry,
            survivors_decisions={v: _vehicle(s, v)["decisions"] for v in alive}, wall_s=s["wall_s"])
 
