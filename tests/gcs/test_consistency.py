@@ -1,10 +1,11 @@
 """The full stack and the fast simulator agree on Case 1 (issue 6).
 
-Same config, same seeds: ``swarm-mission sim`` (sitl_stub + 5 agents over UDP, at the config's default
-speedup) and ``sim.engine.simulate``. Tolerance (docs/performance.md, "Full stack vs fast simulator"):
-the same found rate, and median τ within 0.15 of the fast simulator's (4.5 s of Case 1's 29.8 s ideal
-time, about one leg); the full stack's systematic overhead is the planning hover (planning wall time ×
-speedup of sim time per decision), a few hundredths of τ at 5x. Three seeds keep it near two minutes.
+Same config, same seeds: ``swarm-mission sim`` (sitl_stub + 5 agents over UDP, in lockstep at 20x)
+and ``sim.engine.simulate``. Tolerance (docs/performance.md, "Full stack vs fast simulator"): the same
+found rate, and median τ within 0.15 of the fast simulator's (4.5 s of Case 1's 29.8 s ideal time,
+about one leg). Lockstep holds the stub's clock while an agent decides, so the planning hover that
+used to grow with the speedup and the host's load is gone; what is left is the announcement's trip
+(a few ms of wall × the achieved speed per decision). Three seeds keep it near a minute.
 """
 
 from __future__ import annotations
@@ -28,19 +29,21 @@ pytestmark = [pytest.mark.integration]
 CASE1 = ROOT / "configs" / "case1.toml"
 SEEDS = (0, 1, 2)
 TAU_TOLERANCE = 0.15
+SPEEDUP = 20.0
 
 
 def full_stack(out: Path, seed: int, base_port: int) -> dict:
     argv = [sys.executable, *CLI, "sim", str(CASE1), "--out", str(out), "--ground", "", "--no-display",
             "--base-port", str(base_port), "--set", f"mission.seed={seed}", "--set", f"sitl.seed={seed}",
+            "--speedup", f"{SPEEDUP:g}", "--lockstep",
             "--set", "sitl.rtl_alt_m=3"]  # a short RTL after the mission: wall time, not τ
-    proc = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=100)
+    proc = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=200)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     return json.loads((out / "summary.json").read_text())
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(240)
+@pytest.mark.timeout(480)
 def test_case1_full_stack_matches_the_fast_simulator(tmp_path):
     fast, full = [], []
     base = random.randrange(30000, 50000, 100)
@@ -48,6 +51,8 @@ def test_case1_full_stack_matches_the_fast_simulator(tmp_path):
         fast.append(simulate(load_config(CASE1, [f"mission.seed={seed}"]), mapping="none"))
         s = full_stack(tmp_path / f"s{seed}", seed, base + 100 * seed)
         assert s["robots"] == 5 and s["seed"] == seed and not s["crashed_agents"]
+        ls = s["lockstep"]  # every decision held the clock, none had to be released for silence
+        assert ls["enabled"] and ls["decisions_held"] >= s["decisions"] and ls["released_silent"] == 0, ls
         # the agents' t_found is the vehicles' own detector instant on the common clock
         assert s["detector_first"] and abs(s["detector_first"]["mission_time_s"] - s["t_found"]) < 0.2
         assert s["mission_start_spread_s"] < 1.0  # the start barrier: every agent leaves together

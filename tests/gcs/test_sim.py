@@ -62,7 +62,14 @@ def test_sim_three_vehicles_finds_the_source_and_writes_the_summary(tmp_path):
     assert 0 <= s["mapping_rmse"] < 0.2 and s["mapping_robots"] == 3
     assert s["decisions"] >= 3 and s["planning_ms_median"] > 0 and s["max_samples"] > 10
     assert s["ended_by"] == "every agent finished" and not s["crashed_agents"] and not s["interrupted"]
-    assert s["real_time_factor"] > 5
+    # lockstep: the speedup is a ceiling (how close the run gets is the host's business, measured in
+    # bench consistency, not asserted here); every decision held the clock and said when it was done
+    assert s["speedup"] == 15 and 0 < s["real_time_factor"] <= 15 * 1.05
+    ls = s["lockstep"]
+    assert ls["enabled"] and ls["decisions_held"] >= s["decisions"], ls
+    assert ls["released_silent"] == 0 and ls["released_vehicle_dead"] == 0 and ls["holding_at_end"] == [], ls
+    assert 0 <= ls["held_wall_s"] <= s["wall_s"] and ls["late_sim_s_max"] < 1.0, ls
+    assert "lockstep: clock held" in text
     assert [v["sysid"] for v in s["per_vehicle"]] == [1, 2, 3]
     for v in s["per_vehicle"]:
         for key in VEHICLE_FIELDS:

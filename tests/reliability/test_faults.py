@@ -4,7 +4,7 @@ injected through sitl_stub's fault controls (the control interface at run time, 
 in the mission config), Case 1 with fixed seeds, and checked on what the run leaves behind: the
 orchestrator's summary.json, each agent's journal and summary, the merged recording, the CLI's output.
 
-Lockstep is on (the default): the stub's clock holds while an agent decides, so planning wall
+Timeouts only catch hangs: a loaded or slow host costs wall time, never sim time. Lockstep is on (the default): the stub's clock holds while an agent decides, so planning wall
 time and the host's load do not leak into sim time, and faults are scheduled in mission time
 (``at_mission``) where the fault is about the mission. The assertions are still about outcomes
 (found or not, who, counts, orderings, windows a few seconds wide), not tight timings. Each test prints its measured outcome as a ``FAULT-MATRIX`` line
@@ -56,7 +56,7 @@ PEER_TIMEOUT_S = 10.0
 KILL_AT_MISSION_S = 12.0  # every agent has made two or three decisions (legs of ≤ 5 s from t = 0)
 
 
-@pytest.mark.timeout(150)
+@pytest.mark.timeout(360)
 def test_two_of_five_vehicles_killed_the_rest_find_the_source_and_the_dead_plans_expire(tmp_path):
     """Vehicles 4 and 5 die (stub ``kill``, ``[[faults]] at_mission``) 12 s into the mission, after
     every agent's first decisions. The three survivors find the source. In their journals (``plan``
@@ -135,7 +135,7 @@ def test_two_of_five_vehicles_killed_the_rest_find_the_source_and_the_dead_plans
 # ------------------------------------------------------------------------------------------ 2
 
 
-@pytest.mark.timeout(150)
+@pytest.mark.timeout(360)
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_radio_loss_30_percent_with_half_a_second_latency_still_finds_the_source(tmp_path, seed):
     """The same seed lossless and with radio.loss = 0.3, radio.latency_s = 0.5: found both times;
@@ -200,7 +200,7 @@ def _frozen_run(out, on_link_loss):
     return s, a, silences[0], freeze_t
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(300)
 def test_frozen_autopilot_link_holds_then_resumes(tmp_path):
     """on_link_loss = hold: no decision while the link is down, a re-plan from where the vehicle is
     as soon as it is back, the mission finishes; the loss and the restore are in the summary's
@@ -227,7 +227,7 @@ def test_frozen_autopilot_link_holds_then_resumes(tmp_path):
            outcome=a["reason"], found=s["found"], events=a["events"], wall_s=s["wall_s"])
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(300)
 def test_frozen_autopilot_link_with_on_link_loss_rtl_returns_and_lands(tmp_path):
     """on_link_loss = rtl: the agent ends its search on the loss, its RTL gets through once the link
     is back, the vehicle lands; the other vehicle searches on."""
@@ -249,7 +249,7 @@ def test_frozen_autopilot_link_with_on_link_loss_rtl_returns_and_lands(tmp_path)
 # ------------------------------------------------------------------------------------------ 4
 
 
-@pytest.mark.timeout(150)
+@pytest.mark.timeout(360)
 def test_agent_process_killed_and_restarted_resumes_from_its_journal(tmp_path):
     """The CLI, as a user runs it: ``sitl-stub`` and three ``swarm-mission agent`` processes.
     Agent 2 is SIGKILLed mid-leg after three decisions and started again with the same journal 1 s (10 s
@@ -342,7 +342,7 @@ def _ping(port):
 # ------------------------------------------------------------------------------------------ 5
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(300)
 def test_arming_denied_on_one_vehicle_the_others_fly_and_find_it(tmp_path):
     """``[[faults]] kind = "deny_arm"`` on vehicle 2 (``swarm-mission sim`` as a user runs it): its
     agent gives up after its retries with the autopilot's answer in the reason, which the command
@@ -372,7 +372,7 @@ def test_arming_denied_on_one_vehicle_the_others_fly_and_find_it(tmp_path):
 # ------------------------------------------------------------------------------------------ 6
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(300)
 def test_rtl_all_during_a_mission_every_vehicle_acks_and_lands(tmp_path):
     """``swarm-mission rtl-all --connect udpout:127.0.0.1:B-2`` (the stub's ground socket) once every
     agent has made two decisions: every vehicle accepts, switches to RTL, lands and disarms; each

@@ -17,7 +17,8 @@ pytestmark = [pytest.mark.integration]
 
 @pytest.mark.timeout(30)
 def test_speedup_20_runs_sim_time_20x(make_stub, client):
-    stub = make_stub(vehicles=1, speedup=20.0)
+    # the wall-clock mode (no lockstep: the speedup is a promise, not a ceiling the physics may cap)
+    stub = make_stub(vehicles=1, speedup=20.0, overrides=["sitl.lockstep=false"])
     c = client(stub.endpoint(1).autopilot_url)
     c.hello()
     assert c.command(1, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_SYSTEM_TIME, 100_000).result == 0
