@@ -209,7 +209,7 @@ class Stub:
         wall = time.monotonic()
         self._clock = SimClock(self.speedup, wall)
         if self.lockstep.enabled:
-            self._clock.cap_at(0.0, wall)  # the first tick (t = 0) comes first
+            self._clock.cap_at(self._tick_dt(), wall)  # the first ticks come first
         self._wall_start = wall
         epoch = time.time() if self._epoch is None else self._epoch
         sel = selectors.DefaultSelector()
@@ -571,8 +571,8 @@ class Stub:
 
     def _serve(self) -> None:
         # One tick (physics + due messages for every vehicle) per tick_dt of sim time; radio
-        # deliveries are served on their own due times. Under lockstep sim time is capped at the next
-        # tick until that tick has been computed.
+        # deliveries are served on their own due times. Under lockstep sim time is capped one step
+        # past the next tick until that tick has been computed.
         tick_dt = self._tick_dt()
         next_tick = 0.0
         try:
@@ -585,14 +585,17 @@ class Stub:
                         self._tick(t)
                         tick_dt = self._tick_dt()
                         next_tick = max(next_tick + tick_dt, t)
-                        if self.lockstep.enabled:
-                            self._clock.cap_at(next_tick, time.monotonic())
+                        if self.lockstep.enabled:  # a tick up to one step late loses nothing; later, the clock waits
+                            self._clock.cap_at(next_tick + tick_dt, time.monotonic())
                     self._deliver_radio(t)
                     nxt = next_tick
                     nd = self.radio.next_due()
                     if nd is not None:
                         nxt = min(nxt, nd)
-                timeout = min(0.05, max(0.0, self._clock.wall_at(nxt) - time.monotonic()))
+                wait = self._clock.wall_at(nxt) - time.monotonic()
+                # epoll counts whole milliseconds (a 0.2 ms wait sleeps 1 ms): a tick due sooner than
+                # half of one is served without sleeping, or a 50 Hz world could not run faster than ~20x
+                timeout = 0.0 if wait < 0.0005 else min(0.05, wait)
                 for key, _ in self._sel.select(timeout):
                     self._readable(key)
         except Exception:
