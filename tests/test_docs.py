@@ -9,7 +9,8 @@ import pytest
 from swarm_mission.config.schema import (FaultSpec, GeoSection, MissionConfig, MissionSection, Peak, PlannerSection,
                                          RadioSection, WorldConfig)
 
-DOC = (Path(__file__).resolve().parents[1] / "docs" / "config.md").read_text()
+ROOT = Path(__file__).resolve().parents[1]
+DOC = (ROOT / "docs" / "config.md").read_text()
 NESTED = {"world.peaks": Peak}
 
 
@@ -38,3 +39,18 @@ def test_every_key_is_documented_in_its_section(name):
 def test_peak_keys_are_documented():
     text = section_text("world")
     assert all(f"`{f.name}`" in text for f in dataclasses.fields(Peak))
+
+
+def test_performance_tables_come_from_the_committed_results():
+    """docs/performance.md's consistency rows are what ``bench consistency --markdown`` prints for the
+    committed results files: the figures cannot drift from the measurements they quote."""
+    import json
+
+    from swarm_mission.bench.consistency_bench import markdown_rows
+
+    text = (ROOT / "docs" / "performance.md").read_text()
+    results = sorted((ROOT / "docs" / "results").glob("consistency-*.json"))
+    assert results
+    for path in results:
+        for row in markdown_rows(json.loads(path.read_text())):
+            assert row in text, f"{path.name}: {row}"

@@ -106,6 +106,31 @@ def summarize(rows: list[dict], fast: list[dict]) -> dict:
             "runs": rows}
 
 
+def markdown_rows(report: dict) -> list[str]:
+    """The rows docs/performance.md quotes (tests/test_docs.py checks they match the committed results)."""
+    rows = []
+    pace = "lockstep" if report.get("lockstep", True) else "no lockstep"
+    load = f", {report['cpu_hogs']} CPU hogs" if report.get("cpu_hogs") else ", idle"
+    for key, v in report.items():
+        if not (isinstance(v, dict) and "runs" in v):
+            continue
+        taus = ", ".join("—" if t is None else f"{t:.3f}" for t in v["tau"])
+        late = v.get("late_sim_s_mean_median")
+        held = v.get("held_fraction_median")
+        rows.append(f"| {key} {pace}{load} | {v['found']} | {taus} | **{_fmt(v['tau_median'])}** | "
+                    f"{_signed(v['tau_median_minus_fast'])} | {_fmt(v['real_time_factor_median'], 1)}× | "
+                    f"{'—' if held is None else f'{100 * held:.0f} %'} | {'—' if late is None else f'{late:.3f}'} |")
+    return rows
+
+
+def _fmt(x, digits: int = 3) -> str:
+    return "—" if x is None else f"{x:.{digits}f}"
+
+
+def _signed(x) -> str:
+    return "—" if x is None else f"{x:+.3f}"
+
+
 def _median(values):
     vals = [v for v in values if v is not None]
     return statistics.median(vals) if vals else None
@@ -161,6 +186,8 @@ def register(sub) -> None:
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--run-timeout", type=float, default=600.0, help="wall s per full-stack run")
     parser.add_argument("--json", type=Path, help="also write the report here")
+    parser.add_argument("--markdown", type=Path, metavar="REPORT.json",
+                        help="print docs/performance.md's table rows for a saved report, and run nothing")
     parser.set_defaults(func=main)
 
 
@@ -171,6 +198,9 @@ def argparse_bool():
 
 
 def main(args) -> int:
+    if args.markdown:
+        print("\n".join(markdown_rows(json.loads(args.markdown.read_text()))))
+        return 0
     report = run(args)
     text = json.dumps(report, indent=1)
     print(text)

@@ -111,6 +111,12 @@ def test_three_agents_fly_case1_to_found_and_land(make_stub, tmp_path):
     for sysid in (1, 2, 3):
         v = stub.vehicle_state(sysid)
         assert v["landed"] and not v["armed"], v
+    # lockstep: every decision was announced to the autopilot (DECIDING 1, then 0 once its target
+    # and plan were out), so the stub's clock held for each and no hold waited for a silent agent
+    ls = stub.stats()["lockstep"]
+    assert ls["decisions"] >= sum(s.decisions for s in summaries), ls
+    assert ls["released"]["done"] == ls["decisions"] and ls["released"]["silent"] == 0 and not ls["held"], ls
+    assert ls["mission_start"] is not None
 
     # Every agent ends with the same observation set: all its own samples and every peer's
     # (no radio loss here, and each agent broadcasts its last leg's samples as the mission ends).

@@ -77,3 +77,15 @@ def test_merge_refuses_mixed_recordings_and_overwriting_an_input(per_agent, tmp_
         merge_recordings(paths, paths[0])
     with pytest.raises(ValueError):
         merge_recordings([], tmp_path / "m.rrd")
+
+
+def test_ground_station_events_join_the_merged_event_log(per_agent, tmp_path):
+    """The orchestrator adds what only it saw (a lockstep hold released for a dead or silent agent)."""
+    from swarm_mission.observe.rrd_reader import read_events
+
+    _, paths, _, _ = per_agent
+    out = tmp_path / "mission.rrd"
+    text = "lockstep: vehicle 2's hold released (silent) after 5.0 s of wall"
+    merge_recordings(paths, out, events=[(12.5, text, 2)])
+    events = [e for e in read_events(Recording(out)) if e.kind == "lockstep"]
+    assert [(e.t, e.text, e.vehicle, e.level) for e in events] == [(pytest.approx(12.5), text, 2, "WARN")]
