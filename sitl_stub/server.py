@@ -461,6 +461,10 @@ class Stub:
 
     def _decision_announced(self, sv, deciding: bool, stamp_ms: int) -> None:
         """Vehicle ``sv``'s agent says it is inside a decision, or done."""
+        if not deciding and self._sel is not None:
+            # the agent broadcast its plan before saying done, but on another socket: take those frames
+            # first, so they leave on the radio at the held instant, as the agent meant
+            self._drain_swarm(sv)
         wall = time.monotonic()
         sim = self.sim_time()
         stamp = stamp_ms / 1000.0
@@ -474,6 +478,16 @@ class Stub:
                      f"; {len(scheduled)} mission-time faults scheduled" if scheduled else "")
             self._apply_kills(sim)
         self._apply_clock(wall)
+
+    def _drain_swarm(self, sv) -> None:
+        for _ in range(256):
+            try:
+                data, addr = sv.swarm_sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                continue
+            self._from_swarm_client(sv, data, addr)
 
     def _lockstep_upkeep(self, wall: float) -> None:
         """Release silent agents' holds; keep heartbeats flowing while the clock is held."""

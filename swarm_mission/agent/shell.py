@@ -794,7 +794,8 @@ class MissionAgent:
             if item is None:
                 return
             if isinstance(item, _DecisionDone):
-                self._send_decision(decision.DONE)
+                if not self.deciding:  # a decision begun since then is not over: its own DONE follows
+                    self._send_decision(decision.DONE)
                 continue
             if isinstance(item, tunnel.FoundReport):
                 for i in range(repeats):
