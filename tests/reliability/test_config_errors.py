@@ -36,6 +36,11 @@ CASES = [
     ("radio loss > 1", CASE1 + "\n[radio]\nloss = 1.5\n", "radio.loss"),
     ("bad fault kind", CASE1 + '\n[[faults]]\nkind = "explode"\nvehicle = 1\n', "faults[0].kind"),
     ("freeze without duration", CASE1 + '\n[[faults]]\nkind = "freeze"\nvehicle = 2\nat = 5.0\n', "faults[0].duration"),
+    ("fault at two times", CASE1 + '\n[[faults]]\nkind = "kill"\nvehicle = 2\nat = 5.0\nat_mission = 3.0\n',
+     "faults[0].at_mission"),
+    ("fault before the mission", CASE1 + '\n[[faults]]\nkind = "kill"\nvehicle = 2\nat_mission = -1.0\n',
+     "faults[0].at_mission"),
+    ("lockstep timeout too short", CASE1.replace("[sitl]", "[sitl]\nlockstep_timeout_s = 0.5"), "sitl.lockstep_timeout_s"),
     ("reserved tunnel type", edited("[agent]\n", "[agent]\ntunnel_payload_type = 32769\n"), "agent.tunnel_payload_type"),
     ("not toml", "this is [not toml", ""),
 ]
