@@ -139,6 +139,7 @@ class MissionAgent:
         self.detected = False
         self.peers_ready: set[int] = set()  # peers heard at their layer (READY) or already searching
         self.barrier_since_ms: int | None = None
+        self.barrier_since_wall: float | None = None
         self.ready_sent_ms: int | None = None
         self.final_broadcast_sent = False
         self.ending_journalled = False
@@ -357,15 +358,17 @@ class MissionAgent:
     def _start_barrier_passed(self, now_ms: int) -> bool:
         """The swarm starts together, as the fast simulator's robots all leave at t = 0: at its layer an
         agent announces READY on the swarm link and holds until every peer (``mission.robots`` − 1)
-        is heard ready or searching, or ``agent.start_barrier_s`` of autopilot time has passed.
+        is heard ready or searching, or ``agent.start_barrier_s`` has passed on the autopilot's clock
+        and on the wall (the later of the two).
         Without it each mission started at its own agent's takeoff, spread by the agents' start-up
         (up to ~4 s of sim time at 10x on a loaded machine) and the climbs to different layers."""
         wait_ms = int(self.agent_cfg.start_barrier_s * 1000)
         others = self.config.mission.robots - 1
         if wait_ms <= 0 or others <= 0 or self.tracker.started:
             return True
+        wall = time.monotonic()  # link bookkeeping, like the watchdog's wall floor; never mission time
         if self.barrier_since_ms is None:
-            self.barrier_since_ms = now_ms
+            self.barrier_since_ms, self.barrier_since_wall = now_ms, wall
             self._event_log(f"at altitude: waiting up to {self.agent_cfg.start_barrier_s:g} s for {others} peers")
         if self.ready_sent_ms is None or now_ms - self.ready_sent_ms >= READY_PERIOD_MS:
             self.ready_sent_ms = now_ms
@@ -375,8 +378,12 @@ class MissionAgent:
         if ready >= others:
             self._event_log(f"start: all {others} peers ready after {(now_ms - self.barrier_since_ms) / 1000:.2f} s")
             return True
-        if now_ms - self.barrier_since_ms >= wait_ms:
-            self._event_log(f"start: {ready} of {others} peers ready after {self.agent_cfg.start_barrier_s:g} s")
+        # gives up on missing peers after start_barrier_s of autopilot time *and* of wall: their start-up
+        # (an interpreter importing numpy, connecting, arming, climbing) is wall-bound, so at 20x 5 s of
+        # autopilot time is 0.25 s of wall, and on a loaded host the swarm left up to 2.8 s (sim) apart
+        if now_ms - self.barrier_since_ms >= wait_ms and wall - self.barrier_since_wall >= wait_ms / 1000:
+            waited = (now_ms - self.barrier_since_ms) / 1000
+            self._event_log(f"start: {ready} of {others} peers ready after {waited:.2f} s")
             return True
         return False
 

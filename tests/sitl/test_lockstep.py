@@ -23,6 +23,7 @@ M = mavutil.mavlink
 # ------------------------------------------------------------------ pure
 
 
+@settings(deadline=None)  # pure and fast; no wall-time limit on a loaded host
 @given(st.lists(st.tuples(st.sampled_from(["hold", "resume", "speed"]), st.floats(0.0, 5.0),
                           st.floats(0.5, 50.0)), max_size=30))
 def test_a_held_clock_stands_still_and_never_jumps(ops):
@@ -75,7 +76,7 @@ def test_lockstep_off_never_holds_but_still_sees_the_mission_start():
         Lockstep(True, timeout_s=0.5)  # shorter than the agents' refresh: every long decision would be cut
 
 
-@settings(max_examples=60)
+@settings(max_examples=60, deadline=None)
 @given(st.lists(st.tuples(st.integers(1, 4), st.sampled_from(["deciding", "done", "dead", "tick"]),
                           st.floats(0.0, 2.0)), max_size=40))
 def test_held_exactly_while_some_hold_is_open(events):
