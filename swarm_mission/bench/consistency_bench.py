@@ -136,6 +136,18 @@ def _median(values):
     return statistics.median(vals) if vals else None
 
 
+def _commit() -> str | None:
+    """The checkout's commit (and "+changes" when the tree differs from it), for the record."""
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True,
+                              timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return (head + ("+changes" if dirty else "")) or None
+
+
 def start_load(n: int) -> list[subprocess.Popen]:
     return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
 
@@ -153,7 +165,7 @@ def run(args) -> dict:
     sets = [*DEFAULT_SETS, *args.overrides]
     fast = fast_results(args.config, seeds, args.vehicles, sets)
     load = start_load(args.load)
-    report = {"config": str(args.config), "seeds": seeds, "vehicles": args.vehicles, "lockstep": args.lockstep,
+    report = {"commit": _commit(), "config": str(args.config), "seeds": seeds, "vehicles": args.vehicles, "lockstep": args.lockstep,
               "in_process": args.in_process, "cpu_hogs": args.load, "sets": sets, "cpus": os.cpu_count(),
               "loadavg_start": os.getloadavg()[0], "tolerance": TAU_TOLERANCE,
               "fast": {"tau": [r["tau"] for r in fast], "found": [r["found"] for r in fast],
