@@ -75,12 +75,25 @@ def make_fault(kind: str, vehicle: int, at: float, duration: float | None = None
                  None if fraction is None else float(fraction), chosen, id)
 
 
+@dataclass(frozen=True)
+class _Waiting:
+    """A mission-time fault before the mission start is known."""
+
+    at_mission: float
+    kind: str
+    vehicle: int
+    duration: float | None
+    fraction: float | None
+    links: object
+    id: int
+
+
 class FaultBook:
     """All faults, scheduled and active; queries are by vehicle, link and sim time."""
 
     def __init__(self, faults=()):
         self._faults: list[Fault] = []
-        self._waiting: list[tuple[float, tuple]] = []  # (at_mission, fault arguments) until the mission starts
+        self._waiting: list[_Waiting] = []  # mission-time faults until the mission starts
         self.mission_start: float | None = None
         self._next_id = 1
         for f in faults:
@@ -100,7 +113,7 @@ class FaultBook:
             return self.add(kind, vehicle, self.mission_start + float(at_mission), duration, fraction, links).id
         fid = self._next_id
         self._next_id += 1
-        self._waiting.append((float(at_mission), (kind, vehicle, duration, fraction, links, fid)))
+        self._waiting.append(_Waiting(float(at_mission), kind, int(vehicle), duration, fraction, links, fid))
         return fid
 
     def start_mission(self, t0: float) -> list[Fault]:
@@ -109,8 +122,9 @@ class FaultBook:
             return []
         self.mission_start = float(t0)
         scheduled = []
-        for at_mission, (kind, vehicle, duration, fraction, links, fid) in self._waiting:
-            fault = make_fault(kind, vehicle, self.mission_start + at_mission, duration, fraction, links, id=fid)
+        for w in self._waiting:
+            fault = make_fault(w.kind, w.vehicle, self.mission_start + w.at_mission, w.duration, w.fraction, w.links,
+                               id=w.id)
             self._faults.append(fault)
             scheduled.append(fault)
         self._waiting.clear()
@@ -129,7 +143,7 @@ class FaultBook:
 
         before = len(self._faults) + len(self._waiting)
         self._faults = [f for f in self._faults if not matches(f.vehicle, f.id)]
-        self._waiting = [w for w in self._waiting if not matches(w[1][1], w[1][5])]
+        self._waiting = [w for w in self._waiting if not matches(w.vehicle, w.id)]
         return before - len(self._faults) - len(self._waiting)
 
     def all(self) -> list[Fault]:
@@ -137,8 +151,8 @@ class FaultBook:
 
     def waiting(self) -> list[dict]:
         """Mission-time faults not yet scheduled (the mission has not started)."""
-        return [{"id": fid, "kind": kind, "vehicle": vehicle, "at_mission": at, "duration": duration,
-                 "fraction": fraction} for at, (kind, vehicle, duration, fraction, _links, fid) in self._waiting]
+        return [{"id": w.id, "kind": w.kind, "vehicle": w.vehicle, "at_mission": w.at_mission, "duration": w.duration,
+                 "fraction": w.fraction} for w in self._waiting]
 
     def _active(self, vehicle: int, t: float, kind: str, link: str | None = None):
         for f in self._faults:

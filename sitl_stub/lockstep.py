@@ -31,7 +31,6 @@ class Hold:
     since_wall: float
     refreshed_wall: float
     sim: float  # sim time when the hold began
-    late_s: float  # sim seconds between the agent's stamp and the hold (the announcement's travel)
 
 
 @dataclass
@@ -85,7 +84,7 @@ class Lockstep:
         late = max(0.0, sim - stamp_sim) if stamp_sim is not None else 0.0
         if not self.holds:
             self._held_since = wall
-        self.holds[vehicle] = Hold(vehicle, wall, wall, sim, late)
+        self.holds[vehicle] = Hold(vehicle, wall, wall, sim)
         self.stats.decisions += 1
         self.stats.late_sim_s_total += late
         self.stats.late_sim_s_max = max(self.stats.late_sim_s_max, late)

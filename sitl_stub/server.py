@@ -480,14 +480,7 @@ class Stub:
         self._apply_clock(wall)
 
     def _drain_swarm(self, sv) -> None:
-        for _ in range(256):
-            try:
-                data, addr = sv.swarm_sock.recvfrom(65535)
-            except (BlockingIOError, InterruptedError):
-                return
-            except OSError:
-                continue
-            self._from_swarm_client(sv, data, addr)
+        self._drain(sv.swarm_sock, lambda data, addr: self._from_swarm_client(sv, data, addr))
 
     def _lockstep_upkeep(self, wall: float) -> None:
         """Release silent agents' holds; keep heartbeats flowing while the clock is held."""
@@ -620,14 +613,8 @@ class Stub:
 
     def _readable(self, key) -> None:
         kind, sv = key.data
-        sock = key.fileobj
-        for _ in range(256):  # drain, but let the clock advance under a flood
-            try:
-                data, addr = sock.recvfrom(65535)
-            except (BlockingIOError, InterruptedError):
-                return
-            except OSError:  # e.g. ECONNREFUSED reported for an earlier send
-                continue
+
+        def handle(data, addr):
             with self._lock:
                 if kind == "ap":
                     self._from_autopilot_client(sv, data, addr)
@@ -638,6 +625,20 @@ class Stub:
                 else:
                     self.counters["control_rx"] += 1
                     self.control.handle(data, addr)
+
+        self._drain(key.fileobj, handle)
+
+    @staticmethod
+    def _drain(sock, handle) -> None:
+        """Hand each waiting datagram to ``handle(data, addr)``; at most 256, so the clock advances under a flood."""
+        for _ in range(256):
+            try:
+                data, addr = sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:  # e.g. ECONNREFUSED reported for an earlier send
+                continue
+            handle(data, addr)
 
     def _from_autopilot_client(self, sv, data: bytes, addr) -> None:
         if sv.vehicle.dead:
