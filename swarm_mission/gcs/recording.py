@@ -2,8 +2,9 @@
 
 Each agent writes ``agents/<sysid>/agent.rrd`` under the run's shared recording id (in-process
 agents through ``observe.rerun_observer.RerunObserver``; agent processes when their command
-takes ``--rrd``); afterwards ``observe.rrd_merge.merge_recordings`` combines them and adds the
-ground truth, which only the orchestrator may know.
+takes ``--rrd``); afterwards ``observe.rrd_merge.merge_recordings`` combines them, moves each
+agent's rows onto the swarm's mission clock (summary.json's per-vehicle mission starts on its
+``clock_reference``) and adds the ground truth, which only the orchestrator may know.
 """
 
 from __future__ import annotations
@@ -41,7 +42,8 @@ def merge_agent_recordings(run_dir: Path, sysids, config=None, events=(), summar
                            ) -> tuple[Path | None, str]:
     """Merge whatever agent recordings exist into ``run_dir/mission.rrd``: (path or None, a note).
     ``events``: (mission time, text, vehicle) the ground station adds to the event log.
-    ``summary``: summary.json's content: the swarm's figures and each agent's clock offset."""
+    ``summary``: summary.json's content: the swarm's figures, its clock reference and each agent's
+    mission start on it (the offsets the merge adds to each agent's rows)."""
     paths = [p for p in (agent_rrd(run_dir, s) for s in sysids) if p.exists() and p.stat().st_size > 0]
     if not paths:
         return None, "no agent wrote a recording (none had got as far as recording when the run ended)"
@@ -57,7 +59,7 @@ def merge_agent_recordings(run_dir: Path, sysids, config=None, events=(), summar
     out = Path(run_dir) / "mission.rrd"
     try:
         merged = merge_recordings(paths, out, truth=truth, events=events, clock_offsets=clock_offsets(summary),
-                                  result=summary)
+                                  clock_reference=(summary or {}).get("clock_reference"), result=summary)
     except (ValueError, OSError) as exc:
         return None, f"merging {len(paths)} recordings failed: {exc}"
     missing = len(list(sysids)) - len(paths)

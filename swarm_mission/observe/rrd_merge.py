@@ -6,16 +6,26 @@ read with ``rerun.chunk.RrdReader``, compacted into one store (``LazyChunkStream
 small per-agent chunks of one entity become fewer, larger ones) and re-sent into a fresh
 ``RecordingStream`` with the same application and recording id, together with the ground
 truth (simulation only) and a blueprint for all the vehicles found in the data.
+
+One mission clock (issue 14): each agent stamps its rows with its own mission time (seconds since
+its own mission start, on its own autopilot's boot clock). Given each vehicle's offset to the
+swarm's clock (summary.json's ``mission_start_sim_s`` per vehicle minus the swarm's, on its
+``clock_reference``), the merge moves every temporal row of that vehicle's file by it on the
+``mission_time`` timeline *before* the files are combined, so the merged timeline is the swarm's
+for every entity and event. Which offset a file gets is read from the file itself (the one
+vehicle whose entities it holds), never from the order of the inputs. The ``clock`` property
+says what was done (reference, offsets, ``applied``), so readers do not add the offsets again.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Iterable, Mapping
 
+import pyarrow as pa
 import rerun as rr
-from rerun.chunk import LazyChunkStream, RrdReader
+from rerun.chunk import Chunk, LazyChunkStream, RrdReader
 
 from . import rerun_layout as layout
 from .rerun_observer import log_arena, log_events, log_frames, log_truth, open_recording
@@ -29,6 +39,7 @@ class MergedRecording:
     vehicles: list[int]
     chunks: int  # in the merged recording (after compaction)
     inputs: int
+    shifted: dict[int, float] | None = None  # {vehicle: s} added to its mission_time (None: no clock given)
 
 
 def recording_identity(path: str | Path) -> tuple[str, str]:
@@ -40,17 +51,23 @@ def recording_identity(path: str | Path) -> tuple[str, str]:
 
 
 def merge_recordings(paths: Iterable[str | Path], out_path: str | Path, *, truth: Any = None,
-                     blueprint: bool = True, compact: bool = True, events=(), clock_offsets=None,
+                     blueprint: bool = True, compact: bool = True, events=(),
+                     clock_offsets: Mapping[int, float] | None = None, clock_reference: str | None = None,
                      result: dict | None = None) -> MergedRecording:
     """Merge ``paths`` (files of one recording id) into ``out_path``.
 
     ``truth``: the ground-truth field (a ``sitl_stub.world.SignalField``; simulation only) to add
     as static ``world/truth/*`` entities, with the arena. ``events``: (mission time, text, vehicle)
-    lines added to the event log (what the ground station saw, e.g. lockstep releases).
-    ``clock_offsets``: {vehicle: s} from each agent's own mission clock to the swarm's (the
-    ``clock`` property; ``rrd_reader`` applies it). ``result``: the swarm's figures (summary.json's
-    flat fields), replacing each agent's own ``result`` property. Raises ``ValueError`` if the inputs
-    belong to different recordings or the output is one of them.
+    lines added to the event log (what the ground station saw, on the swarm's clock already, e.g.
+    lockstep releases). ``clock_offsets``: {vehicle: s} from each agent's own mission clock to the
+    swarm's; each input file holding one vehicle's entities is moved by that vehicle's offset on
+    ``mission_time`` (static data and the ``step`` timeline as they are); a file of a vehicle
+    without an offset (or of none) stays on its own clock, and the ``clock`` property says so
+    (``own_clock``). ``clock_reference``: the common reference the offsets come from (summary.json's
+    ``clock_reference``), recorded in the ``clock`` property. ``result``: the swarm's figures
+    (summary.json's flat fields), replacing each agent's own ``result`` property. Raises
+    ``ValueError`` if the inputs belong to different recordings, the output is one of them, or
+    offsets are given and one file holds several vehicles (one clock per file).
     """
     paths = [Path(p) for p in paths]
     out_path = Path(out_path)
@@ -63,7 +80,22 @@ def merge_recordings(paths: Iterable[str | Path], out_path: str | Path, *, truth
         raise ValueError("inputs belong to different recordings: " + ", ".join(sorted(f"{a}/{r}" for a, r in identities)))
     (application_id, recording_id), = identities
 
-    stream = LazyChunkStream.merge(*[RrdReader(p).stream() for p in paths])
+    shifted, own_clock, per_file = None, set(), []
+    if clock_offsets is None and clock_reference is None:
+        per_file = [RrdReader(p).stream().to_chunks() for p in paths]
+    else:
+        offsets = {int(v): float(s) for v, s in (clock_offsets or {}).items()}
+        shifted = {}
+        for p in paths:
+            file_chunks = RrdReader(p).stream().to_chunks()
+            vehicle = file_vehicle(p, file_chunks)
+            if vehicle in offsets:
+                file_chunks = [shift_mission_time(c, offsets[vehicle]) for c in file_chunks]
+                shifted[vehicle] = offsets[vehicle]
+            elif vehicle is not None:
+                own_clock.add(vehicle)
+            per_file.append(file_chunks)
+    stream = LazyChunkStream.from_iter([c for file_chunks in per_file for c in file_chunks])
     chunks = stream.collect().stream().to_chunks() if compact else stream.to_chunks()
     entity_paths = {c.entity_path for c in chunks}
     vehicles = layout.vehicles_in(entity_paths)
@@ -76,9 +108,8 @@ def merge_recordings(paths: Iterable[str | Path], out_path: str | Path, *, truth
             log_arena(out, arena)
             log_truth(out, truth)
         out.send_chunks(chunks)
-        if clock_offsets:
-            out.send_property(layout.CLOCK_PROPERTY, rr.AnyValues(
-                **{f"v{int(v)}": float(off) for v, off in clock_offsets.items()}))
+        if shifted is not None:
+            out.send_property(layout.CLOCK_PROPERTY, clock_property(clock_reference, shifted, own_clock))
         if result:
             flat = {k: v for k, v in result.items() if isinstance(v, (bool, int, float, str))}
             out.send_property(layout.RESULT_PROPERTY, rr.AnyValues(**flat))
@@ -89,7 +120,44 @@ def merge_recordings(paths: Iterable[str | Path], out_path: str | Path, *, truth
     finally:
         out.flush()
         out.disconnect()
-    return MergedRecording(out_path, application_id, recording_id, vehicles, len(chunks), len(paths))
+    return MergedRecording(out_path, application_id, recording_id, vehicles, len(chunks), len(paths), shifted)
+
+
+def file_vehicle(path: Path, chunks) -> int | None:
+    """The one vehicle whose entities ``chunks`` (one input file) hold; None if none."""
+    held = layout.vehicles_in(c.entity_path for c in chunks)
+    if len(held) > 1:
+        raise ValueError(f"{path}: holds vehicles {', '.join(map(str, held))}; clock offsets need one vehicle per file")
+    return held[0] if held else None
+
+
+def shift_mission_time(chunk: Chunk, seconds: float) -> Chunk:
+    """``chunk`` with every ``mission_time`` stamp moved by ``seconds`` (its dtype, row ids and
+    other timelines kept); a static chunk, or one without that timeline, as it is."""
+    if chunk.is_static or layout.MISSION_TIME not in chunk.timeline_names or seconds == 0.0:
+        return chunk
+    batch = chunk.to_record_batch()
+    index = batch.schema.get_field_index(layout.MISSION_TIME)
+    column = batch.column(index)
+    if column.type != pa.duration("ns"):
+        raise ValueError(f"{chunk.entity_path}: {layout.MISSION_TIME} is {column.type}, not duration[ns]")
+    moved = pa.array(column.cast(pa.int64()).to_numpy(zero_copy_only=False) + round(seconds * 1e9),
+                     pa.int64()).cast(column.type)
+    # same field (its rerun:* metadata; a constant shift keeps it sorted) and the chunk id: one chunk back
+    (out,) = Chunk.from_record_batch(batch.set_column(index, batch.schema.field(index), moved))
+    return out
+
+
+def clock_property(reference: str | None, shifted: Mapping[int, float], own_clock: Iterable[int]) -> rr.AnyValues:
+    """The ``clock`` property of a merge: ``reference``, ``applied`` (the offsets are in the data:
+    readers must not add them), ``v<sysid>`` = s added to that vehicle's mission time, and
+    ``own_clock``: the vehicles left on their own clock (no offset known), comma-separated."""
+    fields: dict[str, Any] = {"applied": True, **{f"v{v}": float(s) for v, s in sorted(shifted.items())}}
+    if reference is not None:
+        fields["reference"] = str(reference)
+    if own_clock:
+        fields["own_clock"] = ",".join(str(v) for v in sorted(own_clock))
+    return rr.AnyValues(**fields)
 
 
 def _arena_of(chunks) -> tuple | None:
@@ -105,4 +173,4 @@ def _arena_of(chunks) -> tuple | None:
     return None
 
 
-__all__ = ["MergedRecording", "merge_recordings", "recording_identity"]
+__all__ = ["MergedRecording", "clock_property", "merge_recordings", "recording_identity", "shift_mission_time"]

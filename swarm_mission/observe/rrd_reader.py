@@ -204,6 +204,7 @@ class MissionReport:
     blueprints: int
     mission: dict = field(default_factory=dict)  # the mission property (config, robots, variant, seed)
     result: dict = field(default_factory=dict)  # the fast simulator's result summary, if recorded
+    clock: dict = field(default_factory=dict)  # clock_info: the merged recording's common clock
     per_vehicle: list[VehicleReport] = field(default_factory=list)
     events: list[Event] = field(default_factory=list)
 
@@ -245,17 +246,34 @@ def read_events(recording: Recording) -> list[Event]:
     return [event for _, event in rows]
 
 
-def clock_offsets(recording: Recording) -> dict[int, float]:
-    """{vehicle: s to add to its own mission time for the swarm's} of a merged full-stack recording
-    (the ``clock`` property); empty where all share one clock (the fast simulator)."""
+def clock_info(recording: Recording) -> dict:
+    """The ``clock`` property of a merged full-stack recording, read: ``reference`` (summary.json's
+    ``clock_reference``, None in files older than it), ``applied`` (the offsets were added to the
+    data at the merge, ``rrd_merge``), ``offsets`` {vehicle: s from its own mission clock to the
+    swarm's}, ``own_clock`` (vehicles left on their own clock). Empty without the property: the
+    fast simulator (one clock) or per-agent files read directly (each on its own clock)."""
     if not recording.has(f"__properties/{layout.CLOCK_PROPERTY}"):
         return {}
-    return {int(k[1:]): float(v) for k, v in recording.property(layout.CLOCK_PROPERTY).items()
-            if k.startswith("v") and k[1:].isdigit() and v is not None}
+    prop = recording.property(layout.CLOCK_PROPERTY)
+    own = str(prop.get("own_clock") or "")
+    return {"reference": prop.get("reference"), "applied": bool(prop.get("applied", False)),
+            "offsets": {int(k[1:]): float(v) for k, v in prop.items() if k.startswith("v") and k[1:].isdigit()
+                        and v is not None},
+            "own_clock": [int(v) for v in own.split(",") if v.strip().isdigit()]}
+
+
+def clock_offsets(recording: Recording) -> dict[int, float]:
+    """{vehicle: s still to add to its mission time for the swarm's}: only a recording merged before
+    the merge applied them (its ``clock`` property without ``applied``); empty where the timeline
+    already is the swarm's (a merge that applied them, the fast simulator) or is read as it is
+    (per-agent files, each on its own clock)."""
+    clock = clock_info(recording)
+    return {} if not clock or clock["applied"] else clock["offsets"]
 
 
 def mission_report(recording: Recording) -> MissionReport:
-    offsets = clock_offsets(recording)
+    clock = clock_info(recording)
+    offsets = clock_offsets(recording)  # older merged files only: newer merges shifted the data
     events = read_events(recording)
     for e in events:  # every agent's events on the swarm's clock (the ground's are on it already)
         if e.vehicle in offsets and e.kind != "lockstep":
@@ -281,7 +299,7 @@ def mission_report(recording: Recording) -> MissionReport:
     finder = None if first is None else first.finder if first.finder is not None else first.vehicle
     if first is not None and first.kind == "found" and finder is not None:
         positions = recording.column(layout.position(finder), "Points2D:positions")
-        own_t = first.t - offsets.get(finder, 0.0)  # the finder's positions are on its own clock
+        own_t = first.t - offsets.get(finder, 0.0)  # in older merged files its positions are on its own clock
         at = [p for t, p in zip(positions.times, positions.values) if t <= own_t + 1e-9]
         if at:
             found_position = tuple(float(c) for c in at[-1][0])
@@ -292,7 +310,8 @@ def mission_report(recording: Recording) -> MissionReport:
         duration_s=(span[1] - span[0]) if span else None,
         found=first is not None, finder=finder, t_found=first.t if first else None,
         found_position=found_position, has_truth=recording.has(layout.TRUTH_SOURCE),
-        blueprints=recording.blueprints, mission=mission, result=result, per_vehicle=per_vehicle, events=events)
+        blueprints=recording.blueprints, mission=mission, result=result, clock=clock, per_vehicle=per_vehicle,
+        events=events)
 
 
 def recording_files(path: str | Path) -> list[Path]:

@@ -64,6 +64,9 @@ def print_report(data: dict, *, max_events: int = 40) -> None:
     duration = data["duration_s"]
     console.print(f"mission time: {data['t_start']:.1f} → {data['t_end']:.1f} s ({duration:.1f} s)"
                   if duration is not None else "mission time: no timed data")
+    clock = data.get("clock") or {}
+    if clock:
+        console.print(clock_line(clock))
     if data["found"]:
         where = data.get("found_position")
         at = f" at ({where[0]:.3f}, {where[1]:.3f})" if where else ""
@@ -100,3 +103,14 @@ def print_report(data: dict, *, max_events: int = 40) -> None:
     console.print(log)
     if not data["has_truth"]:
         console.print("(no ground truth in this recording)")
+
+
+def clock_line(clock: dict) -> str:
+    """What clock the times are on (``rrd_reader.clock_info`` as JSON: offsets keyed by strings)."""
+    reference = clock.get("reference") or "reference not recorded"
+    offsets = ", ".join(f"v{v} {s:+.3f} s" for v, s in sorted(clock.get("offsets", {}).items(), key=lambda i: int(i[0])))
+    how = "applied at the merge" if clock.get("applied") else "added when read (an older merge)"
+    line = f"clock: the swarm's mission clock via {reference}; offsets {how}: {offsets or 'none'}"
+    if clock.get("own_clock"):
+        line += f"; on their own clock (no offset known): {', '.join(f'v{v}' for v in clock['own_clock'])}"
+    return line
