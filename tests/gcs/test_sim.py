@@ -65,6 +65,11 @@ def test_sim_three_vehicles_finds_the_source_and_writes_the_summary(tmp_path):
     assert s["per_vehicle"][s["finder"] - 1]["t_found"] == pytest.approx(s["t_found"])
     report = mission_report(Recording(out / "mission.rrd"))
     assert report.finder == s["finder"] and report.t_found == pytest.approx(s["t_found"], abs=0.05)
+    # issue 14: the merge moved each agent's rows onto the swarm's clock (summary.json's reference),
+    # so the reader adds nothing: the t_found above is the recording's own timeline
+    starts = {v["sysid"]: v["mission_start_sim_s"] - s["mission_start_sim_s"] for v in s["per_vehicle"]}
+    assert report.clock["reference"] == s["clock_reference"] and report.clock["applied"] is True
+    assert report.clock["offsets"] == pytest.approx(starts) and report.clock["own_clock"] == []
     assert report.result["decisions"] == s["decisions"]  # the swarm's, not the finder's own
     assert f"t_found={s['t_found']:.1f} s" in text and "t_found: mission time" in text
     assert 0 <= s["mapping_rmse"] < 0.2 and s["mapping_robots"] == 3
