@@ -80,22 +80,20 @@ def merge_recordings(paths: Iterable[str | Path], out_path: str | Path, *, truth
         raise ValueError("inputs belong to different recordings: " + ", ".join(sorted(f"{a}/{r}" for a, r in identities)))
     (application_id, recording_id), = identities
 
-    shifted, own_clock, per_file = None, set(), []
-    if clock_offsets is None and clock_reference is None:
-        per_file = [RrdReader(p).stream().to_chunks() for p in paths]
-    else:
-        offsets = {int(v): float(s) for v, s in (clock_offsets or {}).items()}
-        shifted = {}
-        for p in paths:
-            file_chunks = RrdReader(p).stream().to_chunks()
+    offsets = (None if clock_offsets is None and clock_reference is None
+               else {int(v): float(s) for v, s in (clock_offsets or {}).items()})
+    shifted, own_clock, inputs = (None if offsets is None else {}), set(), []
+    for p in paths:
+        file_chunks = RrdReader(p).stream().to_chunks()
+        if offsets is not None:  # shifted per file, before the files' chunks of one entity are compacted together
             vehicle = file_vehicle(p, file_chunks)
             if vehicle in offsets:
                 file_chunks = [shift_mission_time(c, offsets[vehicle]) for c in file_chunks]
                 shifted[vehicle] = offsets[vehicle]
             elif vehicle is not None:
                 own_clock.add(vehicle)
-            per_file.append(file_chunks)
-    stream = LazyChunkStream.from_iter([c for file_chunks in per_file for c in file_chunks])
+        inputs += file_chunks
+    stream = LazyChunkStream.from_iter(inputs)
     chunks = stream.collect().stream().to_chunks() if compact else stream.to_chunks()
     entity_paths = {c.entity_path for c in chunks}
     vehicles = layout.vehicles_in(entity_paths)

@@ -108,7 +108,8 @@ def print_report(data: dict, *, max_events: int = 40) -> None:
 def clock_line(clock: dict) -> str:
     """What clock the times are on (``rrd_reader.clock_info`` as JSON: offsets keyed by strings)."""
     reference = clock.get("reference") or "reference not recorded"
-    offsets = ", ".join(f"v{v} {s:+.3f} s" for v, s in sorted(clock.get("offsets", {}).items(), key=lambda i: int(i[0])))
+    pairs = sorted((int(v), s) for v, s in (clock.get("offsets") or {}).items())
+    offsets = ", ".join(f"v{v} {s:+.3f} s" for v, s in pairs)
     how = "applied at the merge" if clock.get("applied") else "added when read (an older merge)"
     line = f"clock: the swarm's mission clock via {reference}; offsets {how}: {offsets or 'none'}"
     if clock.get("own_clock"):
