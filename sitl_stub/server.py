@@ -31,7 +31,6 @@ to answer. The swarm radio is a medium: it forwards frames byte for byte and nev
 from __future__ import annotations
 
 import logging
-import math
 import selectors
 import socket
 import threading
@@ -44,6 +43,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 from swarm_mission.config import MissionConfig
 from swarm_mission.geo import arena_frame
 from swarm_mission.mission.detection import path_entry_time
+from swarm_mission.mission.starts import robot_starts
 from swarm_mission.protocol.decision import announced_state
 from swarm_mission.protocol.signing import AUTOPILOT_LINK_ID, signing_timestamp
 
@@ -87,22 +87,8 @@ class Endpoint:
 
 
 def homes_for(config: MissionConfig, n: int) -> list[tuple[float, float]]:
-    """Homes (arena x, y): sitl.homes, else world.starts, else a grid home_spread_m apart around world.start."""
-    sitl, world = config.sitl, config.world
-    if sitl.homes:
-        if len(sitl.homes) < n:
-            raise ValueError(f"sitl.homes has {len(sitl.homes)} entries for {n} vehicles")
-        return [tuple(map(float, h)) for h in sitl.homes[:n]]
-    spread = sitl.home_spread_m
-    # world.start_jitter_m moves each start by the seed's draw: the rule the fast simulator's starts follow
-    starts = [world.jittered_start(i, config.mission.seed) for i in range(n)]
-    if world.starts:
-        k = len(world.starts)
-        return [(starts[i][0] + spread * (i // k), starts[i][1]) for i in range(n)]
-    cols = math.ceil(math.sqrt(n))
-    rows = math.ceil(n / cols)
-    return [(starts[i][0] + spread * (i % cols - (cols - 1) / 2), starts[i][1] + spread * (i // cols - (rows - 1) / 2))
-            for i in range(n)]
+    """Homes (arena x, y) of n vehicles: where the fast simulator's robots start too (``mission.starts``)."""
+    return robot_starts(config, n)
 
 
 class SimVehicle:

@@ -37,6 +37,7 @@ from swarm_mission.mission.decision import decision_inputs, take_decision
 from swarm_mission.mission.detection import detection_time
 from swarm_mission.mission.fence import fence_waypoint
 from swarm_mission.mission.legs import Leg, make_leg, min_leg_duration
+from swarm_mission.mission.starts import robot_starts
 from swarm_mission.mission.messages import PeerUpdate
 from swarm_mission.mission.observations import ObservationSet
 from swarm_mission.mission.peers import PeerTable
@@ -121,8 +122,8 @@ class MissionRun:
         self.observer = observer or NullObserver()
         self.clock = clock
         self.max_events = max_events
-        # world.start_jitter_m: the seed moves each start (the stub's vehicle homes follow the same rule)
-        starts = [self.world.jittered_start(i, self.seed) for i in range(self.n)]
+        # the vehicles' homes: the seed's jitter, spread as the stub's vehicles stand (one rule, mission.starts)
+        starts = robot_starts(config, self.n)
         self.exhaustive = self.variant == "exhaustive"
         if self.exhaustive:
             # The baseline runs without the T_max cap (scenarios.md) and its δ is not reported.

@@ -39,12 +39,30 @@ def test_seeds_move_the_starts_and_zero_jitter_does_not():
 @pytest.mark.parametrize("case", ["case1", "case2"])
 def test_the_stub_homes_and_the_fast_simulator_starts_follow_the_same_rule(case):
     config = load_config(CONFIGS / f"{case}.toml", ["mission.seed=7", "mission.robots=4"])
-    assert config.sitl.home_spread_m == 0.0
+    assert config.sitl.home_spread_m == 0.0  # the paper's common start: the jittered start itself
     expected = [config.world.jittered_start(i, 7) for i in range(4)]
     assert np.allclose(homes_for(config, 4), expected, rtol=0, atol=1e-12)
     result = simulate(config, planner=toward(config.world.source), mapping="none")
     firsts = [tuple(r.path[0][1:]) for r in result.per_robot]
     assert np.allclose(firsts, expected, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("robots", [3, 5])
+def test_spread_homes_are_the_fast_simulators_starts_too(robots):
+    """case2-drone's vehicles stand 3 m apart: the fast simulator's robots start there as well, each
+    moved by the seed's jitter (before issue 14's check they all started at world.start)."""
+    config = load_config(CONFIGS / "case2-drone.toml", ["mission.seed=3", f"mission.robots={robots}"])
+    homes = homes_for(config, robots)
+    assert config.sitl.home_spread_m == 3.0 and len(set(homes)) == robots
+    cols = math.ceil(math.sqrt(robots))
+    for i, (x, y) in enumerate(homes):  # the grid position, moved by at most the jitter
+        jx, jy = config.world.jittered_start(i, 3)
+        assert math.hypot(jx - config.world.start[0], jy - config.world.start[1]) <= config.world.start_jitter_m + 1e-12
+        assert abs(x - jx - 3.0 * (i % cols - (cols - 1) / 2)) < 1e-9
+    result = simulate(config, planner=toward(config.world.source), mapping="none")
+    firsts = [tuple(r.path[0][1:]) for r in result.per_robot]
+    assert np.allclose(firsts, homes, rtol=0, atol=1e-12)
+    assert homes != homes_for(load_config(CONFIGS / "case2-drone.toml", ["mission.seed=4", f"mission.robots={robots}"]), robots)
 
 
 def test_distinct_taus_counts_missions_not_seeds():
