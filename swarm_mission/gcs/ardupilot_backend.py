@@ -24,6 +24,7 @@ from pathlib import Path
 from swarm_mission.geo import arena_frame
 
 RELAY = "relay"
+AUTOPILOT_PREFIX = "ardupilot-"  # the binaries' process names: ardupilot-<sysid>
 MAX_INSTANCE = 50
 
 
@@ -106,11 +107,11 @@ def start(mission, timeout_s: float = 30.0) -> str:
         parm.write_text("# swarm-mission: the parameters the mission needs (gcs/ardupilot_backend.py)\n"
                         + "".join(f"{k} {v:g}\n" for k, v in mission_params(config).items()))
         argv = binary_argv(config, str(path.resolve()), sysid, instance, home, mission.speedup, extra + [str(parm)])
-        mission.procs.start(f"ardupilot-{sysid}", argv, env=mission._env(), cwd=str(cwd),
+        mission.procs.start(f"{AUTOPILOT_PREFIX}{sysid}", argv, env=mission._env(), cwd=str(cwd),
                             preexec=_preexec(mission))
     deadline = time.monotonic() + timeout_s
     for sysid, instance in zip(mission.sysids, instances):
-        _wait_tcp(mission.procs.children[f"ardupilot-{sysid}"], serial0_port(instance), deadline)
+        _wait_tcp(mission.procs.children[f"{AUTOPILOT_PREFIX}{sysid}"], serial0_port(instance), deadline)
     sitl = config.sitl
     # the relay's ports as the stub's: reserved by binding, the bound sockets handed over (no race)
     reservation = reserve_ports(mission.req.base_port or sitl.base_port, sitl.port_step, n)

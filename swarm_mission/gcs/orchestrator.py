@@ -33,6 +33,7 @@ from pathlib import Path
 from swarm_mission.config import DEFAULT_CONFIG, load_config
 from swarm_mission.geo import arena_frame
 
+from .ardupilot_backend import AUTOPILOT_PREFIX
 from .groundlink import Fleet, FleetWatcher, GroundLink
 from .journal_tail import JournalTail
 from .ports import claim_ground, reserve_ports
@@ -124,6 +125,7 @@ class Mission:
 
         self.recording_id = new_recording_id(self.config.name or "mission")
         self._reported: set[str] = set()
+        self.autopilot_exits: dict[int, dict] = {}  # the ArduPilot backend: binaries that exited, by sysid
 
     # ------------------------------------------------------------------ setup
     def _journal_path(self, sysid: int) -> Path:
@@ -273,6 +275,9 @@ class Mission:
                 self._check_agents()
                 if on_tick is not None:
                     on_tick(self)
+                if self._check_autopilots():
+                    self.ended_by = "every ArduPilot SITL instance exited"
+                    return
                 stub = self.procs.children[self.stub_name]
                 if stub.returncode() is not None:
                     self.ended_by = "the stub exited"
@@ -333,6 +338,29 @@ class Mission:
                 why = "stopped before it reported" if child.stop_requested else "exited"
                 self.notes.append(f"{name} {why} (status {rc})" + ("" if wrote else ", no summary")
                                   + (f": {tail}" if tail else ""))
+
+    def _check_autopilots(self) -> bool:
+        """The ArduPilot backend's binaries (one per vehicle): note each that exits, with its sim
+        time and status. Its agent sees the link fall silent and holds for it to come back (a real
+        link may); a simulator's binary does not, so the agent is asked to stop (SIGTERM: its stop
+        policy, not a crash) instead of holding until T_max. True once every binary has exited."""
+        names = [n for n in self.procs.children if n.startswith(AUTOPILOT_PREFIX)]
+        for name in names:
+            rc = self.procs.children[name].returncode()
+            if rc is None or name in self._reported:
+                continue
+            self._reported.add(name)
+            sysid = int(name[len(AUTOPILOT_PREFIX):])
+            self.autopilot_exits[sysid] = {"status": rc, "sim_time_s": self.sim_time}
+            log_name = self.procs.children[name].log_path.name
+            agent = f"agent-{sysid}"
+            stopping = not self.req.in_process and agent in self.procs.alive([a for a in self.agent_names()
+                                                                               if a in self.procs.children])
+            if stopping:
+                self.procs.signal([agent], signal.SIGTERM)
+            self.notes.append(f"vehicle {sysid}'s ArduPilot SITL exited with status {rc} at sim time "
+                              f"{self.sim_time:.1f} s (logs/{log_name})" + ("; its agent was asked to stop" if stopping else ""))
+        return bool(names) and all(self.procs.children[n].returncode() is not None for n in names)
 
     # ------------------------------------------------------------------ the whole run
     def run(self, on_tick=None) -> dict:
@@ -396,6 +424,7 @@ class Mission:
                  "lockstep": lockstep,
                  "in_process": self.req.in_process, "ended_by": self.ended_by, "interrupted": interrupted,
                  "crashed_agents": sorted(s for s, c in self.crashed.items() if c), "notes": self.notes,
+                 "autopilot_exits": {str(s): e for s, e in sorted(self.autopilot_exits.items())},
                  "radio": self.radio, "rrd": None, "rrd_note": "",
                  "run_dir": str(self.run_dir), "base_port": self.base_port,
                  "ground_url": self.ground.url if self.ground else None}

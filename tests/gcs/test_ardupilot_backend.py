@@ -5,6 +5,7 @@ sensor, no lockstep, a 3 s EKF start-up), and the backend's pure parts."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -74,3 +75,26 @@ def test_sim_with_the_ardupilot_backend_and_the_stub_standing_in(tmp_path):
     assert s["leg_speed"]["median_vs_v"] == pytest.approx(1.0, abs=0.1) and s["clock_reference"] == "SYSTEM_TIME"
     if s["found"]:
         assert s["t_found"] > 0 and s["finder"] in (1, 2)
+
+
+@pytest.mark.integration
+@pytest.mark.slow
+@pytest.mark.timeout(150)
+def test_a_binary_that_dies_mid_mission_is_reported_and_its_agent_ends_on_its_watchdog(tmp_path):
+    """Vehicle 2's binary is killed mid-mission: the run says so (a note, ``autopilot_exits``), vehicle
+    2's agent ends on its link watchdog without crashing, and vehicle 1 flies on to its own ending."""
+    out = tmp_path / "run"
+    argv = [sys.executable, *CLI, "sim", "configs/case1.toml", "--vehicles", "2", "--speedup", "10",
+            "--out", str(out), "--ground", "", "--no-display", "--base-port", "25700",
+            "--autopilot", "ardupilot", "--ardupilot-bin", str(FAKE_BIN)]
+    env = dict(os.environ, FAKE_ARDUCOPTER_DIE_SYSID="2", FAKE_ARDUCOPTER_DIE_AFTER_S="6",
+               FAKE_ARDUCOPTER_UDP_BASE="31500")
+    proc = subprocess.run(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=140,
+                          env=env)
+    s = json.loads((out / "summary.json").read_text())
+    assert s["ended_by"] == "every agent finished" and not s["crashed_agents"], proc.stdout
+    assert list(s["autopilot_exits"]) == ["2"] and s["autopilot_exits"]["2"]["status"] != 0, s["autopilot_exits"]
+    assert any("vehicle 2's ArduPilot SITL exited" in n and "asked to stop" in n for n in s["notes"]), s["notes"]
+    v1, v2 = sorted(s["per_vehicle"], key=lambda v: v["sysid"])
+    assert v2["final_state"] == "link_lost_hold" and v2["exit_code"] == 1, v2  # held for the link, then stopped
+    assert v1["exit_code"] == 0 and v1["decisions"] > v2["decisions"] > 0, (v1, v2)

@@ -7,11 +7,19 @@
 here=$(dirname "$0")
 root=$(cd "$here/../../.." && pwd)
 instance=0
+sysid=1
 prev=""
 for a in "$@"; do
   if [ "$prev" = "-I" ] || [ "$prev" = "--instance" ]; then instance=$a; fi
+  if [ "$prev" = "--sysid" ]; then sysid=$a; fi
   prev=$a
 done
-exec "${FAKE_ARDUCOPTER_PYTHON:-$root/.venv/bin/python}" -m sitl_stub.cli "$@" \
+# FAKE_ARDUCOPTER_DIE_SYSID / FAKE_ARDUCOPTER_DIE_AFTER_S: that vehicle's binary is killed after so
+# many seconds of wall (a binary that dies mid-mission)
+die=""
+if [ -n "${FAKE_ARDUCOPTER_DIE_SYSID:-}" ] && [ "$FAKE_ARDUCOPTER_DIE_SYSID" = "$sysid" ]; then
+  die="timeout -s KILL ${FAKE_ARDUCOPTER_DIE_AFTER_S:-5}"
+fi
+exec $die "${FAKE_ARDUCOPTER_PYTHON:-$root/.venv/bin/python}" -m sitl_stub.cli "$@" \
   --set sitl.lockstep=false --set "sitl.ekf_ready_s=${FAKE_ARDUCOPTER_EKF_S:-3}" --ground "" \
   --base-port $((${FAKE_ARDUCOPTER_UDP_BASE:-31000} + 100 * instance))
