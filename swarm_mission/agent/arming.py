@@ -10,7 +10,9 @@ A companion computer boots with the autopilot, so the agent must wait instead of
 - a refused ARM is retried with a growing back-off (``ArmRetry``) until ``agent.arm_ready_timeout_s``
   of autopilot time after the first attempt; only then is arming a failure, with the reasons seen.
 
-All times are autopilot seconds (its time_boot_ms); nothing here reads a clock.
+``AgentCore`` owns the ``ArmRetry`` and feeds it from its events (``ArmRefused``, ``StatusText``);
+the link only carries out one attempt at a time (``AutopilotLink.arm_when_ready``).
+All times are autopilot seconds (its time_boot_ms) that come in with the events; nothing here reads a clock.
 """
 
 from __future__ import annotations
@@ -53,6 +55,7 @@ class ArmRetry:
         self.first_backoff_s = float(first_backoff_s)
         self.max_backoff_s = float(max_backoff_s)
         self.started_s: float | None = None
+        self.last_s: float | None = None  # the latest autopilot time it was told (attempt or refusal)
         self.refusals = 0
         self.reasons: list[str] = []  # distinct, in the order first seen
         self._backoff = self.first_backoff_s
@@ -60,6 +63,14 @@ class ArmRetry:
     def attempt(self, now_s: float) -> None:
         if self.started_s is None:
             self.started_s = now_s
+        self.last_s = now_s if self.last_s is None else max(self.last_s, now_s)
+
+    def window_left(self, now_s: float | None) -> float:
+        """Autopilot seconds of the window left at ``now_s`` (all of it before the first attempt):
+        how long the next attempt may wait for the position estimate."""
+        if self.started_s is None or now_s is None:
+            return self.give_up_after_s
+        return max(0.0, self.give_up_after_s - (now_s - self.started_s))
 
     def expired(self, now_s: float) -> bool:
         return self.started_s is not None and now_s - self.started_s >= self.give_up_after_s

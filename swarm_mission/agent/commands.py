@@ -1,6 +1,7 @@
 """Carrying out the core's commands on the autopilot link: each arms its ACK wait, retries on the
 link's timeout, then watches the heartbeat for its effect (``AgentCore.command_took_effect``);
-a refusal or timeout goes back to the core as the state machine's event."""
+a refusal or timeout goes back to the core as the state machine's event; an ARM refused by the
+pre-arm checks goes back as ``ArmRefused``, whose back-off (``RetryArm``) the core decides."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import logging
 
 from swarm_mission.agent import core as ac
 from swarm_mission.agent import state_machine as sm
-from swarm_mission.agent.link import CommandRejected, CommandTimeout, mav
+from swarm_mission.agent.link import ArmRefused, CommandRejected, CommandTimeout, mav
 
 log = logging.getLogger("swarm_mission.agent")
 
@@ -28,8 +29,8 @@ class CommandRunner:
         if action.command is sm.Command.SET_GUIDED:
             return self.link.set_mode(action.mode)
         number = _NUMBERS[action.command]
-        if action.command is sm.Command.ARM:  # waits for the EKF, retries refusals (the core's arm_retry)
-            return self.link.arm_when_ready(self.core.arm_retry)
+        if action.command is sm.Command.ARM:  # one attempt, after the EKF's position estimate (bounded)
+            return self.link.arm_when_ready(action.ready_wait_s)
         if action.command is sm.Command.TAKEOFF:
             return self.link.command_long(number, 0, 0, 0, 0, 0, 0, action.altitude_m)
         return self.link.command_long(number)
@@ -39,6 +40,8 @@ class CommandRunner:
         token = self.tokens[command] = self.tokens.get(command, 0) + 1
         try:
             await self.send(action)
+        except ArmRefused as exc:  # the pre-arm checks: retry or give up is the core's (agent.arming)
+            return self.post(ac.ArmRefused(exc.result_name, exc.refused_s, exc.attempt_s))
         except CommandRejected as exc:
             return self.post_noted(str(exc), sm.CommandRejected(command, exc.result_name))
         except CommandTimeout as exc:
@@ -57,6 +60,11 @@ class CommandRunner:
         if self.tokens.get(command) == token and not self.core.command_took_effect(command):
             self.post_noted(f"{command.value}: accepted but no effect within {self.timeout_s:g} s",
                             sm.CommandTimedOut(command))
+
+    async def retry_arm(self, action: ac.RetryArm) -> None:
+        """The back-off of a refused ARM, on the autopilot's clock; the core then sends the ARM again."""
+        await self.link.sleep_autopilot(action.after_s)
+        self.post(ac.ArmRetryDue(self.link.autopilot_s()))
 
     async def speed(self, action: ac.CommandSpeed) -> None:
         """DO_CHANGE_SPEED; the outcome goes back to the core (``SpeedCommanded``)."""

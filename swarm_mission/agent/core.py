@@ -15,8 +15,8 @@ clock (``ClockAdvanced``: T_max is the table's), peer expiry, the watchdog's ver
 (``LinkLost``), the detector (``SourceDetected``); issue 14's firmware rules: the mission fails when
 the autopilot never finishes booting (``AutopilotNotReady``), V is commanded once per GUIDED session
 after its first target (``CommandSpeed``, agent.speed.SpeedCommand), each leg's flown speed is judged
-against V (agent.speed.LegSpeeds), and the refused-ARM back-off is ``arm_retry`` (agent.arming.ArmRetry,
-whose waits the link carries out). The phase rules — T_max, the stop policy, the
+against V (agent.speed.LegSpeeds), and the refused-ARM back-off (``ArmRefused`` -> ``RetryArm`` or
+``CommandRejected(ARM)``, with the reasons from ``StatusText``; agent.arming.ArmRetry). The phase rules — T_max, the stop policy, the
 ending, its journal record and the final broadcast — are the state machine's (``state_machine``).
 """
 
@@ -68,7 +68,10 @@ class Connected:
 
 @dataclass(frozen=True)
 class ConnectAborted:
-    """A stop request came before the vehicle answered."""
+    """A stop request came before the mission could start: while ``waiting_for`` (the vehicle's first
+    heartbeat unless it says otherwise)."""
+
+    waiting_for: str = ""
 
 
 @dataclass(frozen=True)
@@ -81,6 +84,31 @@ class SpeedCommanded:
     """A ``CommandSpeed``'s outcome: accepted (``refused`` None), else why not (refused, timed out, unsendable)."""
 
     refused: str | None = None
+
+
+@dataclass(frozen=True)
+class StatusText:
+    """An autopilot STATUSTEXT (the shell feeds every one; the core keeps refusal reasons while arming)."""
+
+    text: str
+
+
+@dataclass(frozen=True)
+class ArmRefused:
+    """One ARM attempt refused by the pre-arm checks (MAV_RESULT_FAILED / TEMPORARILY_REJECTED):
+    the result's name, when it was refused and when the attempt began (before its wait for the
+    position estimate), in autopilot seconds."""
+
+    result_name: str
+    autopilot_s: float
+    attempt_s: float | None = None
+
+
+@dataclass(frozen=True)
+class ArmRetryDue:
+    """A ``RetryArm``'s back-off has passed; ``autopilot_s`` is now on the autopilot's clock."""
+
+    autopilot_s: float
 
 
 @dataclass(frozen=True)
@@ -190,12 +218,22 @@ class SendReady:
 
 @dataclass(frozen=True)
 class Command:
-    """A MAVLink command for ``command``; ``altitude_m`` for TAKEOFF (relative), ``mode`` for SET_GUIDED.
+    """A MAVLink command for ``command``; ``altitude_m`` for TAKEOFF (relative), ``mode`` for SET_GUIDED,
+    ``ready_wait_s`` for ARM (one attempt: at most this many autopilot seconds of waiting while the
+    EKF has no position estimate, then one ARM; a refusal comes back as ``ArmRefused``).
     Its effect (when it has one) is ``AgentCore.command_took_effect``."""
 
     command: sm.Command
     mode: str | None = None
     altitude_m: float | None = None
+    ready_wait_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class RetryArm:
+    """A refused ARM is tried again: wait ``after_s`` autopilot seconds, then feed ``ArmRetryDue``."""
+
+    after_s: float
 
 
 @dataclass(frozen=True)
@@ -304,7 +342,7 @@ class AgentCore:
         self.journaling = False
         self.replayed_ending: dict | None = None
         # issue 14: the firmware's start-up and speed rule (agent/arming.py, agent/speed.py)
-        self.arm_retry = ArmRetry(cfg.agent.arm_ready_timeout_s)  # the link's arm_when_ready waits it out
+        self.arm_retry = ArmRetry(cfg.agent.arm_ready_timeout_s)  # fed by ArmRefused / StatusText
         self.speed_command = SpeedCommand()
         self.leg_speeds = LegSpeeds(cfg.mission.speed)
         self._out: list = []
@@ -403,11 +441,53 @@ class AgentCore:
                 self._step(sm.PeerFoundReceived(int(ending.get("by") or 0), tuple(ending.get("pos") or (0.0, 0.0))))
 
     def _on_connect_aborted(self, e: ConnectAborted) -> None:
-        self._finish(False, "stopped before the vehicle answered")
+        self._finish(False, f"stopped while waiting for {e.waiting_for}" if e.waiting_for
+                     else "stopped before the vehicle answered")
 
     def _on_not_ready(self, e: AutopilotNotReady) -> None:
         # nothing that changes state before "ArduPilot Ready": a mode set earlier reverts (issue 14)
         self._finish(False, f"the autopilot did not finish booting within {e.timeout_s:g} s")
+
+    # ===================================================================== arming (issue 14)
+
+    @property
+    def arming(self) -> bool:
+        return self.state.phase is sm.Phase.ARMING and not self.finished
+
+    def _arm_command(self, now_s: float | None) -> Command:
+        """One ARM attempt, waiting for the position estimate at most what is left of the window."""
+        return Command(sm.Command.ARM, ready_wait_s=self.arm_retry.window_left(now_s))
+
+    def _on_status_text(self, e: StatusText) -> None:
+        if self.arming:  # "Arm: ..." / "PreArm: ..." say why an ARM is refused; other texts are not ours
+            self.arm_retry.reason(e.text)
+
+    def _on_arm_refused(self, e: ArmRefused) -> None:
+        """Back off and try again within ``agent.arm_ready_timeout_s`` from the first attempt; after
+        it the refusal is final: the state machine's CommandRejected, naming the reasons seen."""
+        if not self.arming:
+            return
+        retry = self.arm_retry
+        retry.attempt(e.autopilot_s if e.attempt_s is None else e.attempt_s)
+        first = retry.refusals == 0
+        wait = retry.refused(e.autopilot_s)
+        if wait is None:
+            result = f"{e.result_name}: {retry.describe()}" if retry.reasons else e.result_name
+            self._note(f"MAV_CMD_COMPONENT_ARM_DISARM rejected: {result} "
+                       f"(refusal {retry.refusals}, after the {retry.give_up_after_s:g} s window)")
+            self._step(sm.CommandRejected(sm.Command.ARM, result))
+            return
+        if first:
+            self._note(f"arm refused ({retry.describe() or e.result_name}): retrying for up to "
+                       f"{retry.give_up_after_s:g} s of autopilot time")
+        self._out.append(RetryArm(wait))
+
+    def _on_arm_retry_due(self, e: ArmRetryDue) -> None:
+        if self.arming:  # not after a stop request or another ending during the back-off
+            self.arm_retry.attempt(e.autopilot_s)
+            self._out.append(self._arm_command(e.autopilot_s))
+
+    # ===================================================================== inbound autopilot, continued
 
     def _on_heartbeat(self, e: AutopilotHeartbeat) -> None:
         if not self.connected:
@@ -617,8 +697,8 @@ class AgentCore:
             self._on_transition(action)
         elif isinstance(action, sm.SetMode):
             self._out.append(Command(C.SET_GUIDED, mode=action.mode))
-        elif isinstance(action, sm.Arm):
-            self._out.append(Command(C.ARM))
+        elif isinstance(action, sm.Arm):  # the window left: none after a final refusal
+            self._out.append(self._arm_command(self.arm_retry.last_s))
         elif isinstance(action, sm.Takeoff):
             self._takeoff(action.altitude_m)
         elif isinstance(action, sm.StartPlanning):
@@ -833,6 +913,8 @@ class AgentCore:
 _HANDLERS = {
     Connected: AgentCore._on_connected, ConnectAborted: AgentCore._on_connect_aborted,
     AutopilotNotReady: AgentCore._on_not_ready, SpeedCommanded: AgentCore._on_speed_commanded,
+    StatusText: AgentCore._on_status_text, ArmRefused: AgentCore._on_arm_refused,
+    ArmRetryDue: AgentCore._on_arm_retry_due,
     AutopilotHeartbeat: AgentCore._on_heartbeat, PositionFix: AgentCore._on_fix, LandedState: AgentCore._on_landed_state,
     NamedFloat: AgentCore._on_named_float, NamedInt: AgentCore._on_named_int,
     SwarmNamedInt: AgentCore._on_swarm_named_int, TunnelReceived: AgentCore._on_tunnel,

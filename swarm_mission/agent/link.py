@@ -41,7 +41,7 @@ from pymavlink import mavutil  # noqa: E402
 mavutil.set_dialect("ardupilotmega")
 mav = mavutil.mavlink
 
-from swarm_mission.agent.arming import ArmRetry, autopilot_ready, position_estimate_ready  # noqa: E402
+from swarm_mission.agent.arming import autopilot_ready, position_estimate_ready  # noqa: E402
 from swarm_mission.protocol.signing import (ACCEPTING, AUTOPILOT_LINK_ID, SignatureVerifier,  # noqa: E402
                                             advance_timestamp, configure_codec, counters_dict, signing_timestamp)
 
@@ -70,15 +70,14 @@ class CommandRejected(CommandError):
 
 
 class ArmRefused(CommandRejected):
-    """ARM refused for the whole of ``agent.arm_ready_timeout_s``: the last MAV_RESULT, and the
-    autopilot's reasons (its "Arm:"/"PreArm:" STATUSTEXTs) in ``result_name``."""
+    """One ARM refused by the pre-arm checks (MAV_RESULT_FAILED / TEMPORARILY_REJECTED), with when
+    the attempt began (``attempt_s``, before its wait for the position estimate) and when it was
+    refused (``refused_s``), on the autopilot's clock. Whether to try again is the core's
+    (``AgentCore``: ``ArmRefused`` -> ``RetryArm`` or the state machine's CommandRejected)."""
 
-    def __init__(self, result: int, reasons: str):
+    def __init__(self, result: int, attempt_s: float, refused_s: float):
         super().__init__(mav.MAV_CMD_COMPONENT_ARM_DISARM, result)
-        self.reasons = reasons
-        if reasons:
-            self.result_name = f"{self.result_name}: {reasons}"
-            self.args = (f"{command_name(self.command)} rejected: {self.result_name}",)
+        self.attempt_s, self.refused_s = attempt_s, refused_s
 
 
 class CommandTimeout(CommandError):
@@ -369,7 +368,6 @@ class AutopilotLink:
         self.link.on("TIMESYNC", self._on_timesync)
         self.link.on("SYSTEM_TIME", self._on_system_time)
         self.link.on("EKF_STATUS_REPORT", self._on_ekf_status)
-        self.link.on("STATUSTEXT", self._on_statustext)
         self.boot_ms: int | None = None  # the autopilot's latest time_boot_ms
         self.boot_ms_wall = -math.inf  # loop.time() it arrived
         self.ekf_flags: int | None = None  # the latest EKF_STATUS_REPORT flags (None: never reported)
@@ -377,7 +375,6 @@ class AutopilotLink:
         # reference common to all vehicles (each has its own boot clock)
         self.unix_offset_s: float | None = None
         self.timesync_answered = 0
-        self.arm_retry: ArmRetry | None = None  # while arming: collects the refusal reasons
         self.mav_type = mav.MAV_TYPE_QUADROTOR
         self._first_heartbeat = asyncio.Event()
         self._waiters: dict[int, list[_AckWaiter]] = defaultdict(list)
@@ -419,11 +416,6 @@ class AutopilotLink:
     def _on_ekf_status(self, msg) -> None:
         self.ekf_flags = int(msg.flags)
 
-    def _on_statustext(self, msg) -> None:
-        if self.arm_retry is not None:
-            text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("ascii", "replace")
-            self.arm_retry.reason(text)
-
     def autopilot_s(self) -> float:
         """Now on the autopilot's clock (s): its latest stamp plus the wall since, at its clock rate."""
         now = asyncio.get_running_loop().time()
@@ -447,30 +439,24 @@ class AutopilotLink:
             await self.sleep_autopilot(0.05)
         return True
 
-    async def arm_when_ready(self, retry: ArmRetry) -> int:
-        """ARM once the autopilot can: while its EKF_STATUS_REPORT (if it sends one) shows no
-        position estimate, wait; a refused ARM (MAV_RESULT_FAILED / TEMPORARILY_REJECTED: the
-        pre-arm checks) is retried after ``retry``'s back-off. Raises ArmRefused, with the reasons
-        seen, once ``retry``'s window (from the first attempt) has passed; other errors as command_long."""
-        retry.attempt(self.autopilot_s())
-        self.arm_retry = retry
+    async def arm_when_ready(self, ready_wait_s: float) -> int:
+        """One ARM attempt once the autopilot can: while its EKF_STATUS_REPORT (if it sends one)
+        shows no position estimate, wait (at most ``ready_wait_s`` of its clock), then ARM once.
+        A refusal by the pre-arm checks (MAV_RESULT_FAILED / TEMPORARILY_REJECTED) raises
+        ArmRefused with the attempt's times, a moment after the ACK so that the STATUSTEXT saying
+        why has come in; other errors as command_long."""
+        started = self.autopilot_s()
+        end = started + max(0.0, ready_wait_s)
+        while (self.ekf_flags is not None and not position_estimate_ready(self.ekf_flags)
+               and self.autopilot_s() < end):
+            await self.sleep_autopilot(min(0.2, max(0.005, end - self.autopilot_s())))
         try:
-            while True:
-                while (self.ekf_flags is not None and not position_estimate_ready(self.ekf_flags)
-                       and not retry.expired(self.autopilot_s())):
-                    await self.sleep_autopilot(0.2)
-                try:
-                    return await self.command_long(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1, retries=0)
-                except CommandRejected as exc:
-                    if exc.result not in (mav.MAV_RESULT_FAILED, mav.MAV_RESULT_TEMPORARILY_REJECTED):
-                        raise
-                    await asyncio.sleep(0.05)  # the STATUSTEXT saying why follows the ACK
-                    wait = retry.refused(self.autopilot_s())
-                    if wait is None:
-                        raise ArmRefused(exc.result, retry.describe()) from None
-                    await self.sleep_autopilot(wait)
-        finally:
-            self.arm_retry = None
+            return await self.command_long(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1, retries=0)
+        except CommandRejected as exc:
+            if exc.result not in (mav.MAV_RESULT_FAILED, mav.MAV_RESULT_TEMPORARILY_REJECTED):
+                raise
+            await asyncio.sleep(0.05)  # the STATUSTEXT saying why follows the ACK
+            raise ArmRefused(exc.result, started, self.autopilot_s()) from None
 
     def silence(self, now_wall: float) -> tuple[float, float]:
         """(seconds of the autopilot's clock, seconds of wall) since it was last heard."""

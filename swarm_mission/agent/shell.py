@@ -35,6 +35,7 @@ STARTUP_TELEMETRY_WAIT_S = 3.0  # wall: first position / landed state before jud
 HEARTBEAT_PERIOD_S = min(1.0, decision.REFRESH_PERIOD_S)  # also the DECIDING refresh while a decision lasts
 SWARM_HEARTBEAT_PERIOD_S = 2.0
 FOUND_REPEAT_GAP_S = 0.2
+STOPPED = object()  # _unless_stopped: a stop request came first
 
 
 @dataclass(frozen=True)
@@ -183,7 +184,9 @@ class MissionAgent:
 
     def _on_statustext(self, msg) -> None:
         text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("ascii", "replace")
-        log.info("vehicle %d says: %s", self.sysid, text.rstrip("\x00"))
+        text = text.rstrip("\x00")
+        log.info("vehicle %d says: %s", self.sysid, text)
+        self.feed(ac.StatusText(text))  # while arming, the core keeps the refusal reasons
 
     def _on_tunnel_event(self, event) -> None:
         self.feed(ac.TunnelReceived(event))
@@ -199,19 +202,27 @@ class MissionAgent:
             if event is not None:
                 self.feed(event)
 
-    async def _connect(self) -> None:
-        a = self.config.agent
-        waiting = asyncio.ensure_future(self.link.wait_heartbeat(a.connect_timeout_s))
+    async def _unless_stopped(self, awaitable):
+        """``awaitable``'s result, or ``STOPPED`` (the wait cancelled) when a stop request comes first:
+        no wait before the mission starts outlasts Ctrl-C (the heartbeat's connect timeout, a long
+        boot before "ArduPilot Ready", the stream requests, the start-up telemetry)."""
+        waiting = asyncio.ensure_future(awaitable)
         stopped = asyncio.ensure_future(self._connect_abort.wait())
-        try:  # a stop request must not wait for the connect timeout
+        try:
             await asyncio.wait({waiting, stopped}, return_when=asyncio.FIRST_COMPLETED)
         finally:
             stopped.cancel()
             if not waiting.done():
                 waiting.cancel()
         if not waiting.done() or waiting.cancelled():
+            return STOPPED
+        return waiting.result()
+
+    async def _connect(self) -> None:
+        a = self.config.agent
+        heartbeat = await self._unless_stopped(self.link.wait_heartbeat(a.connect_timeout_s))
+        if heartbeat is STOPPED:  # (a ConnectError when the vehicle never answered)
             return self.feed(ac.ConnectAborted())
-        heartbeat = waiting.result()  # raises ConnectError when the vehicle never answered
         if a.announce_decisions:
             # a decision an earlier run of this agent left open is over: a simulator holding its clock
             # for it lets time run again, before we wait for telemetry below
@@ -221,15 +232,26 @@ class MissionAgent:
                  mav.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
                  # issue 14: the EKF's state (when to arm) and the boot clock's place on a common one
                  mav.MAVLINK_MSG_ID_EKF_STATUS_REPORT: 1.0, mav.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0}
-        self.summary.stream_request = await self.link.request_streams(rates)
-        if not await self.link.wait_ready(a.arm_ready_timeout_s):  # "ArduPilot Ready" (agent/arming.py)
+        streams = await self._unless_stopped(self.link.request_streams(rates))
+        if streams is STOPPED:
+            return self.feed(ac.ConnectAborted("the stream requests to be answered"))
+        self.summary.stream_request = streams
+        ready = await self._unless_stopped(self.link.wait_ready(a.arm_ready_timeout_s))
+        if ready is STOPPED:
+            return self.feed(ac.ConnectAborted('"ArduPilot Ready" (the autopilot was booting)'))
+        if not ready:  # "ArduPilot Ready" never came (agent/arming.py)
             return self.feed(ac.AutopilotNotReady(a.arm_ready_timeout_s))
+        if await self._unless_stopped(self._startup_telemetry()) is STOPPED:
+            return self.feed(ac.ConnectAborted("the first position and landed state"))
+        heartbeat = self.link.heartbeat or heartbeat
+        self.feed(ac.Connected(mode_name(heartbeat), bool(heartbeat.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)))
+
+    async def _startup_telemetry(self) -> None:
+        """Up to STARTUP_TELEMETRY_WAIT_S for the first position and landed state (to judge "airborne")."""
         loop = asyncio.get_running_loop()
         end = loop.time() + STARTUP_TELEMETRY_WAIT_S
         while loop.time() < end and not (self.tracker.has_fix and self.tracker.landed_state):
             await asyncio.sleep(0.02)
-        heartbeat = self.link.heartbeat or heartbeat
-        self.feed(ac.Connected(mode_name(heartbeat), bool(heartbeat.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)))
 
     # ===================================================================== actions out
 
@@ -256,6 +278,8 @@ class MissionAgent:
                     action.stamp_ms, ac.READY_NAME.encode(), 1))
             elif kind is ac.Command and self.commands is not None:
                 self._spawn(self.commands.run(action), action.command.value)
+            elif kind is ac.RetryArm and self.commands is not None:
+                self._spawn(self.commands.retry_arm(action), "arm-backoff")
             elif kind is ac.CommandSpeed and self.commands is not None:
                 self._spawn(self.commands.speed(action), "speed")
             elif kind is ac.StopCommand and self.commands is not None:

@@ -87,11 +87,12 @@ def test_sitl_stub_serves_one_binary_like_instance_on_tcp(tmp_path):
 @pytest.mark.timeout(60)
 def test_agent_link_arms_over_the_binarys_tcp_port():
     """The agent's AutopilotLink over TCP (pymavlink ``tcp:``), as against the real binary: waits for
-    "ArduPilot Ready", learns from the refused ARMs, arms once the start-up is over."""
+    "ArduPilot Ready"; an ARM during the start-up is refused with the firmware's reason (a STATUSTEXT);
+    an attempt that waits for EKF_STATUS_REPORT's position estimate is accepted once it is there."""
     import asyncio
 
-    from swarm_mission.agent.arming import ArmRetry
-    from swarm_mission.agent.link import AutopilotLink
+    from swarm_mission.agent.arming import arm_refusal_reason
+    from swarm_mission.agent.link import ArmRefused, AutopilotLink
 
     instance = random.randrange(20, 50)
     env = dict(os.environ, PYTHONPATH=str(ROOT))
@@ -102,22 +103,31 @@ def test_agent_link_arms_over_the_binarys_tcp_port():
 
     async def scenario():
         link = AutopilotLink(f"tcp:127.0.0.1:{serial0_port(instance)}", 2, command_timeout_s=1.0)
+        reasons = []
+        link.link.on("STATUSTEXT", lambda m: reasons.append(arm_refusal_reason(m.text)))
         link.start()
         rx = asyncio.create_task(link.link.receive_forever())
         try:
             await link.wait_heartbeat(10.0)
             await link.request_streams({M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0})
             assert await link.wait_ready(10.0)
-            retry = ArmRetry(30.0)
-            return await link.arm_when_ready(retry), retry
+            with pytest.raises(ArmRefused) as refused:  # no EKF report yet: no wait, refused at once
+                await link.arm_when_ready(30.0)
+            await link.request_streams({M.MAVLINK_MSG_ID_EKF_STATUS_REPORT: 5.0})
+            while link.ekf_flags is None:  # the first report (the link does not wait for one that never comes)
+                await asyncio.sleep(0.02)
+            result = await link.arm_when_ready(30.0)  # waits for the position estimate, then ARMs once
+            return refused.value, [r for r in reasons if r], result, link.autopilot_s()
         finally:
             rx.cancel()
             link.close()
 
     try:
         proc.stdout.readline()  # bound
-        result, retry = asyncio.run(asyncio.wait_for(scenario(), 40))
-        assert result == M.MAV_RESULT_ACCEPTED and retry.refusals >= 1 and "Need Position Estimate" in retry.reasons
+        refused, reasons, result, armed_s = asyncio.run(asyncio.wait_for(scenario(), 40))
+        assert refused.result == M.MAV_RESULT_FAILED and refused.attempt_s <= refused.refused_s < 4.0
+        assert reasons, "the refusal's STATUSTEXT"
+        assert result == M.MAV_RESULT_ACCEPTED and armed_s >= 4.0  # sitl.ekf_ready_s on its own clock
     finally:
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(10) == 0
