@@ -16,288 +16,50 @@ clock (``ClockAdvanced``: T_max is the table's), peer expiry, the watchdog's ver
 the autopilot never finishes booting (``AutopilotNotReady``), V is commanded once per GUIDED session
 after its first target (``CommandSpeed``, agent.speed.SpeedCommand), each leg's flown speed is judged
 against V (agent.speed.LegSpeeds), and the refused-ARM back-off (``ArmRefused`` -> ``RetryArm`` or
-``CommandRejected(ARM)``, with the reasons from ``StatusText``; agent.arming.ArmRetry). The phase rules — T_max, the stop policy, the
-ending, its journal record and the final broadcast — are the state machine's (``state_machine``).
+``CommandRejected(ARM)``, with the reasons from ``StatusText``; agent.arming.ArmRetry). The phase
+rules — T_max, the stop policy, the ending, its journal record and the final broadcast — are the
+state machine's (``state_machine``).
+
+By phase, in parts that ``AgentCore`` inherits (one object, one state): agent/core_startup.py
+(connecting, heartbeat, watchdog, arming, takeoff, start barrier), agent/core_transit.py (fixes
+and the autopilot clock, planning results, waypoints and the fence, the speed V),
+agent/core_sharing.py (samples, detector, tunnel in, broadcasts); the events and actions are
+agent/core_events.py, re-exported here.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
-from typing import Any
-
 from swarm_mission.agent import state_machine as sm
 from swarm_mission.agent.arming import ArmRetry
+from swarm_mission.agent.core_events import (  # noqa: F401 (re-exported: ac.PositionFix, ...)
+    PHASE_INDEX, WATCHDOG_MIN_WALL_S, MAX_SAMPLES_PER_UPDATE, PLAUSIBLE_SIGNAL_FACTOR, READY_NAME,
+    READY_PERIOD_MS, DECIDING_PHASES, DECIDING, DONE, Connected, ConnectAborted, AutopilotNotReady,
+    SpeedCommanded, StatusText, ArmRefused, ArmRetryDue, AutopilotHeartbeat, PositionFix, LandedState,
+    NamedFloat, NamedInt, SwarmNamedInt, TunnelReceived, LinkSilence, PlanComputed, PlanError, SendTarget,
+    SendPhase, SendDecision, SendReady, Command, RetryArm, CommandSpeed, StopCommand, Broadcast,
+    DECISION_DONE, Plan, Journal, Observe, Note, Finished)
+from swarm_mission.agent.core_sharing import SharingRules
+from swarm_mission.agent.core_startup import StartUpRules
+from swarm_mission.agent.core_transit import TransitRules
 from swarm_mission.agent.journal import JournalState
-from swarm_mission.agent.observations import plausible, tag_reading
-from swarm_mission.agent.speed import SPEED_TYPE_GROUND, LegSpeeds, SpeedCommand
+from swarm_mission.agent.speed import LegSpeeds, SpeedCommand
 from swarm_mission.agent.summary import AgentSummary, PlanningTimes
-from swarm_mission.agent.tracking import IN_AIR, LANDING, ON_GROUND, TAKEOFF, TargetProgress, VehicleTracker
+from swarm_mission.agent.tracking import TargetProgress, VehicleTracker
 from swarm_mission.estimation.kalman import KalmanSettings
 from swarm_mission.geo import arena_frame
 from swarm_mission.mission.decision import DecisionInputs, decision_inputs
-from swarm_mission.mission.fence import clamp_to_geofence
-from swarm_mission.mission.legs import make_leg, min_leg_ms
-from swarm_mission.mission.messages import PeerUpdate
 from swarm_mission.mission.observations import ObservationSet
 from swarm_mission.mission.peers import PeerTable
 from swarm_mission.mission.streams import planner_stream
 from swarm_mission.planning.params import params_from_config
 from swarm_mission.protocol import tunnel
 
-PHASE_INDEX = {phase: i for i, phase in enumerate(sm.Phase)}  # MSTATE values (docs/agent.md)
-WATCHDOG_MIN_WALL_S = 0.5  # the watchdog never calls a link lost after less wall silence than this
-MAX_SAMPLES_PER_UPDATE = tunnel.SAMPLES_PER_FRAGMENT * 200  # well under the codec's 255 fragments
-PLAUSIBLE_SIGNAL_FACTOR = 100.0  # a peer's sample beyond this many times planner.max_signal is a lie
-READY_NAME = "SWREADY"  # NAMED_VALUE_INT on the swarm link: this vehicle is at its layer (the start barrier)
-READY_PERIOD_MS = 200  # autopilot ms between READY announcements while waiting
-DECIDING_PHASES = frozenset({sm.Phase.FIRST_DECISION, sm.Phase.PLANNING})  # "inside a decision" (DECIDING = 1)
-DECIDING, DONE = 1, 0  # protocol.decision's values
 
+class AgentCore(StartUpRules, TransitRules, SharingRules):
+    """The facade: the state, the way in (``feed``), the queries the shell makes, the state machine
+    and reporting; the phase handlers are its parts' (agent/core_startup.py, core_transit.py,
+    core_sharing.py)."""
 
-# --- events (what the shell hears) ----------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Connected:
-    """The first heartbeat, after the start-up telemetry wait: the vehicle's mode and armed bit."""
-
-    mode: str
-    armed: bool
-
-
-@dataclass(frozen=True)
-class ConnectAborted:
-    """A stop request came before the mission could start: while ``waiting_for`` (the vehicle's first
-    heartbeat unless it says otherwise)."""
-
-    waiting_for: str = ""
-
-
-@dataclass(frozen=True)
-class AutopilotNotReady:
-    timeout_s: float  # autopilot s its heartbeat stayed in MAV_STATE_BOOT ("ArduPilot Ready" never came)
-
-
-@dataclass(frozen=True)
-class SpeedCommanded:
-    """A ``CommandSpeed``'s outcome: accepted (``refused`` None), else why not (refused, timed out, unsendable)."""
-
-    refused: str | None = None
-
-
-@dataclass(frozen=True)
-class StatusText:
-    """An autopilot STATUSTEXT (the shell feeds every one; the core keeps refusal reasons while arming)."""
-
-    text: str
-
-
-@dataclass(frozen=True)
-class ArmRefused:
-    """One ARM attempt refused by the pre-arm checks (MAV_RESULT_FAILED / TEMPORARILY_REJECTED):
-    the result's name, when it was refused and when the attempt began (before its wait for the
-    position estimate), in autopilot seconds."""
-
-    result_name: str
-    autopilot_s: float
-    attempt_s: float | None = None
-
-
-@dataclass(frozen=True)
-class ArmRetryDue:
-    """A ``RetryArm``'s back-off has passed; ``autopilot_s`` is now on the autopilot's clock."""
-
-    autopilot_s: float
-
-
-@dataclass(frozen=True)
-class AutopilotHeartbeat:
-    mode: str
-    armed: bool
-
-
-@dataclass(frozen=True)
-class PositionFix:
-    """GLOBAL_POSITION_INT's numbers; ``wall_s`` a monotonic wall stamp (the start barrier's floor)."""
-
-    time_boot_ms: int
-    lat_e7: int
-    lon_e7: int
-    alt_mm: int
-    relative_alt_mm: int
-    vn_cms: int
-    ve_cms: int
-    wall_s: float = 0.0
-
-
-@dataclass(frozen=True)
-class LandedState:
-    landed_state: int
-
-
-@dataclass(frozen=True)
-class NamedFloat:
-    name: str
-    time_boot_ms: int
-    value: float
-
-
-@dataclass(frozen=True)
-class NamedInt:
-    name: str
-    time_boot_ms: int
-    value: int
-
-
-@dataclass(frozen=True)
-class SwarmNamedInt:
-    name: str
-    sender: int
-    value: int
-
-
-@dataclass(frozen=True)
-class TunnelReceived:
-    event: Any  # a protocol.tunnel receiver event
-
-
-@dataclass(frozen=True)
-class LinkSilence:
-    """The watchdog's measure: autopilot seconds of silence, wall seconds, the clock rate."""
-
-    silent_s: float
-    wall_s: float
-    rate: float
-
-
-@dataclass(frozen=True)
-class PlanComputed:
-    request_id: int
-    plan: Any
-    cpu_ms: float
-    inputs: DecisionInputs
-
-
-@dataclass(frozen=True)
-class PlanError:
-    request_id: int
-    reason: str
-
-
-# --- actions (what the shell does) ----------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class SendTarget:
-    lat_e7: int
-    lon_e7: int
-    relative_alt_m: float
-
-
-@dataclass(frozen=True)
-class SendPhase:
-    """MSTATE and a STATUSTEXT to our autopilot."""
-
-    index: int
-    text: str
-
-
-@dataclass(frozen=True)
-class SendDecision:
-    """DECIDING (protocol.decision) to our autopilot, stamped with its raw clock."""
-
-    value: int
-    stamp_ms: int | None
-
-
-@dataclass(frozen=True)
-class SendReady:
-    stamp_ms: int
-
-
-@dataclass(frozen=True)
-class Command:
-    """A MAVLink command for ``command``; ``altitude_m`` for TAKEOFF (relative), ``mode`` for SET_GUIDED,
-    ``ready_wait_s`` for ARM (one attempt: at most this many autopilot seconds of waiting while the
-    EKF has no position estimate, then one ARM; a refusal comes back as ``ArmRefused``).
-    Its effect (when it has one) is ``AgentCore.command_took_effect``."""
-
-    command: sm.Command
-    mode: str | None = None
-    altitude_m: float | None = None
-    ready_wait_s: float = 0.0
-
-
-@dataclass(frozen=True)
-class RetryArm:
-    """A refused ARM is tried again: wait ``after_s`` autopilot seconds, then feed ``ArmRetryDue``."""
-
-    after_s: float
-
-
-@dataclass(frozen=True)
-class CommandSpeed:
-    """MAV_CMD_DO_CHANGE_SPEED (``speed_type``, ``speed_m_s``): the firmware flies GUIDED legs at
-    WPNAV_SPEED otherwise; answered with ``SpeedCommanded``."""
-
-    speed_m_s: float
-    speed_type: float = SPEED_TYPE_GROUND
-
-
-@dataclass(frozen=True)
-class StopCommand:
-    """The stop request's RTL/LAND: fire and watch; a failure is fed back as StopRequested(second=True)."""
-
-    command: sm.Command
-
-
-@dataclass(frozen=True)
-class Broadcast:
-    """A PeerUpdate or FoundReport for the swarm link, or DECISION_DONE (queued behind them)."""
-
-    message: Any
-
-
-DECISION_DONE = "decision_done"
-
-
-@dataclass(frozen=True)
-class Plan:
-    """Start planning request ``request_id`` (the shell asks ``plan_inputs`` when it gets to it)."""
-
-    request_id: int
-    first: bool
-
-
-@dataclass(frozen=True)
-class Journal:
-    """``Journal.<method>(*args, **kwargs)`` (agent.journal)."""
-
-    method: str
-    args: tuple = ()
-    kwargs: tuple = ()  # (name, value) pairs
-
-
-@dataclass(frozen=True)
-class Observe:
-    method: str
-    args: tuple
-
-
-@dataclass(frozen=True)
-class Note:
-    """A line for the log (already in the summary's events)."""
-
-    text: str
-
-
-@dataclass(frozen=True)
-class Finished:
-    """The mission is over: the shell drains its outbox and stops."""
-
-
-class AgentCore:
     def __init__(self, config, sysid: int, fan_position: int | None = None):
         self.config = cfg = config
         self.agent_cfg = cfg.agent
@@ -424,263 +186,6 @@ class AgentCore:
     def raw_clock_ms(self) -> int | None:
         return self.tracker.clock.raw_ms
 
-    # ===================================================================== inbound autopilot
-
-    def _on_connected(self, e: Connected) -> None:
-        airborne = self.tracker.airborne(e.armed, min(0.5, 0.5 * self.rules.altitude_m))
-        self.last_mode, self.last_armed, self.connected = e.mode, e.armed, True
-        self.speed_command.mode_seen(e.mode)
-        self._note(f"connected: {e.mode}, {'armed' if e.armed else 'disarmed'}, "
-                   f"{'airborne' if airborne else 'on the ground'}")
-        self._step(sm.HeartbeatSeen(e.mode, e.armed, airborne))
-        ending = self.replayed_ending
-        if ending is not None and not self.finished:  # the mission was ending when we went down: end again
-            if ending.get("why") == sm.EndingReason.T_MAX.value:  # the journal's EndingReason, not its words
-                self._step(sm.MissionTimeUp())
-            else:
-                self._step(sm.PeerFoundReceived(int(ending.get("by") or 0), tuple(ending.get("pos") or (0.0, 0.0))))
-
-    def _on_connect_aborted(self, e: ConnectAborted) -> None:
-        self._finish(False, f"stopped while waiting for {e.waiting_for}" if e.waiting_for
-                     else "stopped before the vehicle answered")
-
-    def _on_not_ready(self, e: AutopilotNotReady) -> None:
-        # nothing that changes state before "ArduPilot Ready": a mode set earlier reverts (issue 14)
-        self._finish(False, f"the autopilot did not finish booting within {e.timeout_s:g} s")
-
-    # ===================================================================== arming (issue 14)
-
-    @property
-    def arming(self) -> bool:
-        return self.state.phase is sm.Phase.ARMING and not self.finished
-
-    def _arm_command(self, now_s: float | None) -> Command:
-        """One ARM attempt, waiting for the position estimate at most what is left of the window."""
-        return Command(sm.Command.ARM, ready_wait_s=self.arm_retry.window_left(now_s))
-
-    def _on_status_text(self, e: StatusText) -> None:
-        if self.arming:  # "Arm: ..." / "PreArm: ..." say why an ARM is refused; other texts are not ours
-            self.arm_retry.reason(e.text)
-
-    def _on_arm_refused(self, e: ArmRefused) -> None:
-        """Back off and try again within ``agent.arm_ready_timeout_s`` from the first attempt; after
-        it the refusal is final: the state machine's CommandRejected, naming the reasons seen."""
-        if not self.arming:
-            return
-        retry = self.arm_retry
-        retry.attempt(e.autopilot_s if e.attempt_s is None else e.attempt_s)
-        first = retry.refusals == 0
-        wait = retry.refused(e.autopilot_s)
-        if wait is None:
-            result = f"{e.result_name}: {retry.describe()}" if retry.reasons else e.result_name
-            self._note(f"MAV_CMD_COMPONENT_ARM_DISARM rejected: {result} "
-                       f"(refusal {retry.refusals}, after the {retry.give_up_after_s:g} s window)")
-            self._step(sm.CommandRejected(sm.Command.ARM, result))
-            return
-        if first:
-            self._note(f"arm refused ({retry.describe() or e.result_name}): retrying for up to "
-                       f"{retry.give_up_after_s:g} s of autopilot time")
-        self._out.append(RetryArm(wait))
-
-    def _on_arm_retry_due(self, e: ArmRetryDue) -> None:
-        if self.arming:  # not after a stop request or another ending during the back-off
-            self.arm_retry.attempt(e.autopilot_s)
-            self._out.append(self._arm_command(e.autopilot_s))
-
-    # ===================================================================== inbound autopilot, continued
-
-    def _on_heartbeat(self, e: AutopilotHeartbeat) -> None:
-        if not self.connected:
-            return
-        if self.link_lost:
-            self.link_lost = False
-            self.last_mode, self.last_armed = e.mode, e.armed
-            self.speed_command.mode_seen(e.mode)
-            self._note(f"autopilot link restored ({e.mode}, {'armed' if e.armed else 'disarmed'})")
-            self._step(sm.LinkRestored(e.mode, e.armed))
-            return
-        if e.mode != self.last_mode:
-            self.last_mode = e.mode
-            self.speed_command.mode_seen(e.mode)  # a new GUIDED session needs V again
-            self._step(sm.ModeChanged(e.mode))
-        if e.armed != self.last_armed:
-            self.last_armed = e.armed
-            self._step(sm.Armed() if e.armed else sm.Disarmed())
-
-    def _on_landed_state(self, e: LandedState) -> None:
-        previous = self.tracker.extended_state(e.landed_state)
-        if self.connected and e.landed_state == ON_GROUND and previous in (IN_AIR, LANDING, TAKEOFF):
-            self._step(sm.Landed())
-
-    def _on_fix(self, e: PositionFix) -> None:
-        if not self.tracker.position_fix(e.time_boot_ms, e.lat_e7, e.lon_e7, e.alt_mm, e.relative_alt_mm,
-                                         e.vn_cms, e.ve_cms):
-            return
-        if self.state.phase is sm.Phase.TRANSIT:  # the leg's flown ground speed
-            self.leg_speeds.sample(math.hypot(e.vn_cms, e.ve_cms) / 100.0)
-        self._tick(e.wall_s)
-
-    def _tick(self, wall_s: float) -> None:
-        """Everything that runs on the autopilot clock, evaluated at each position fix."""
-        now_ms = self.tracker.clock.now_ms
-        phase = self.state.phase
-        if phase is sm.Phase.TAKING_OFF and self.takeoff_rel_alt is not None:
-            rel = self.tracker.relative_alt_m
-            tolerance = max(0.05, 0.05 * self.rules.altitude_m)  # the takeoff tolerance
-            if rel is not None and abs(rel - self.takeoff_rel_alt) <= tolerance:
-                if self._start_barrier_passed(now_ms, wall_s):
-                    self.takeoff_rel_alt = self.takeoff_deadline_ms = None
-                    self._step(sm.ReachedAltitude())
-            elif self.takeoff_deadline_ms is not None and now_ms >= self.takeoff_deadline_ms:
-                self.takeoff_rel_alt = self.takeoff_deadline_ms = None
-                self._step(sm.CommandTimedOut(sm.Command.TAKEOFF))
-        if phase is sm.Phase.TRANSIT and self.progress is not None:
-            outcome = self.progress.update(self.tracker.position(), now_ms)
-            if outcome == "arrived":
-                self._leg_flown()
-                self._step(sm.ArrivedAtWaypoint())
-            elif outcome == "resend":
-                self.summary.waypoint_resends += 1
-                self._send_target()
-        if self.tracker.started and not self.finished:
-            t = self.tracker.mission_time()
-            if phase in sm.SEARCHING | {sm.Phase.OPERATOR_CONTROL, sm.Phase.LINK_LOST_HOLD}:
-                self._step(sm.ClockAdvanced(t))  # T_max is the table's rule
-            for vehicle in self.peers.expire(t):
-                self._note(f"peer {vehicle} silent for {self.peers.timeout_s:g} s: its plan no longer counts")
-
-    def _start_barrier_passed(self, now_ms: int, wall: float) -> bool:
-        """The swarm starts together, as the fast simulator's robots all leave at t = 0: at its layer an
-        agent announces READY on the swarm link and holds until every peer (``mission.robots`` − 1)
-        is heard ready or searching, or ``agent.start_barrier_s`` has passed on the autopilot's clock
-        and on the wall (the later of the two).
-        Without it each mission started at its own agent's takeoff, spread by the agents' start-up
-        (up to ~4 s of sim time at 10x on a loaded machine) and the climbs to different layers."""
-        wait_ms = int(self.agent_cfg.start_barrier_s * 1000)
-        others = self.config.mission.robots - 1
-        if wait_ms <= 0 or others <= 0 or self.tracker.started:
-            return True
-        if self.barrier_since_ms is None:
-            self.barrier_since_ms, self.barrier_since_wall = now_ms, wall
-            self._note(f"at altitude: waiting up to {self.agent_cfg.start_barrier_s:g} s for {others} peers")
-        if self.ready_sent_ms is None or now_ms - self.ready_sent_ms >= READY_PERIOD_MS:
-            self.ready_sent_ms = now_ms
-            self._out.append(SendReady(now_ms & 0xFFFFFFFF))
-        ready = len(self.peers_ready - {self.sysid})
-        if ready >= others:
-            self._note(f"start: all {others} peers ready after {(now_ms - self.barrier_since_ms) / 1000:.2f} s")
-            return True
-        # gives up on missing peers after start_barrier_s of autopilot time *and* of wall: their start-up
-        # (an interpreter importing numpy, connecting, arming, climbing) is wall-bound, so at 20x 5 s of
-        # autopilot time is 0.25 s of wall, and on a loaded host the swarm left up to 2.8 s (sim) apart
-        if now_ms - self.barrier_since_ms >= wait_ms and wall - self.barrier_since_wall >= wait_ms / 1000:
-            waited = (now_ms - self.barrier_since_ms) / 1000
-            self._note(f"start: {ready} of {others} peers ready after {waited:.2f} s")
-            return True
-        return False
-
-    def _on_swarm_named_int(self, e: SwarmNamedInt) -> None:
-        if e.name == READY_NAME and e.value >= 1:
-            self.peers_ready.add(e.sender)
-
-    def _on_named_float(self, e: NamedFloat) -> None:
-        if e.name != self.agent_cfg.signal_name or not self.recording:
-            return
-        stamp = self.tracker.clock.peek(e.time_boot_ms)  # one clock: the filter's and mission time's
-        tagged = tag_reading(self.tracker.kf, stamp, float(e.value))
-        if tagged is None:
-            return
-        x, y, _ = tagged
-        obs = self.obs.new_own(x, y, float(e.value), self.tracker.mission_time(stamp))
-        if obs is None:
-            return
-        self._journal("observation", obs)
-        self._observe("on_observation", self.sysid, obs)
-
-    def _on_named_int(self, e: NamedInt) -> None:
-        if e.name != self.agent_cfg.detector_name or e.value < 1 or self.detected or not self.recording:
-            return
-        position = self.tracker.position()
-        if position is None:
-            return
-        self.detected = True
-        t = self.tracker.mission_time(self.tracker.clock.peek(e.time_boot_ms))
-        self.summary.found, self.summary.found_by, self.summary.t_found = True, self.sysid, t
-        self.summary.found_position = position
-        self._observe("on_found", self.sysid, t, position)
-        self._step(sm.SourceDetected(position))
-
-    def _on_silence(self, e: LinkSilence) -> None:
-        timeout = self.agent_cfg.link_timeout_s
-        if self.connected and not self.link_lost and e.silent_s > timeout and e.wall_s > WATCHDOG_MIN_WALL_S:
-            self.link_lost = True
-            self.summary.link_losses += 1
-            self._note(f"autopilot silent for {e.silent_s:.2f} s (timeout {timeout:g} s): link lost "
-                       f"({e.wall_s:.2f} s of wall at {e.rate:.3g}x)")
-            self._step(sm.LinkLost())
-
-    # ===================================================================== inbound tunnel
-
-    def _on_tunnel(self, e: TunnelReceived) -> None:
-        event = e.event
-        now = self.tracker.mission_time()
-        if isinstance(event, tunnel.BatchComplete):
-            return
-        self.peers_ready.add(event.sender)  # a peer that talks on the tunnel is past its start
-        self.peers.heard(event.sender, now)
-        self._observe("on_message", event, self.sysid, now, "delivered")
-        if isinstance(event, tunnel.ObservationsReceived):
-            for o in event.observations:
-                if not plausible(o, self.config.world.arena, self.max_abs_value):
-                    self.summary.peer_samples_implausible += 1
-                    continue
-                if self.obs.add(o):
-                    self._journal("observation", o)
-        elif isinstance(event, tunnel.PlanReceived):
-            plan = event.as_peer_plan()
-            if self.peers.update_plan(plan, now):
-                self._journal("peer_plan", plan, now)
-        elif isinstance(event, tunnel.FoundReceived):
-            self.peers.mark_found(event.sender, event.position, now)
-            if not self.summary.found:
-                self.summary.found, self.summary.found_by = True, event.sender
-                self.summary.t_found, self.summary.found_position = event.stamp, event.position
-                self._observe("on_found", event.sender, event.stamp, event.position)
-            self._step(sm.PeerFoundReceived(event.sender, event.position))
-
-    # ===================================================================== planning
-
-    def _on_plan_computed(self, e: PlanComputed) -> None:
-        plan = e.plan
-        self.planning.add(plan.timings_ms.get("total", math.nan), plan.first_decision, e.cpu_ms,
-                          getattr(plan, "samples_used", None))
-        if not plan.first_decision:  # an observer may draw the GP (optional: on_model)
-            self._observe("on_model", self.sysid, e.inputs.mission_time, e.inputs.X, e.inputs.y, plan.hyper)
-        self.warm_start = plan.hyper
-        self.last_plan = plan
-        self.last_plan_peers = sorted(p.vehicle for p in e.inputs.peer_plans)
-        self._step(sm.PlanReady(plan.waypoint, e.request_id))
-
-    def _on_plan_error(self, e: PlanError) -> None:
-        self._step(sm.PlanFailed(e.request_id, e.reason))
-
-    # ===================================================================== the mission speed V (issue 14)
-
-    def _on_speed_commanded(self, e: SpeedCommanded) -> None:
-        v = self.config.mission.speed
-        if e.refused is None:
-            self._note(f"speed commanded: V = {v:g} m/s (GUIDED session {self.speed_command.session})")
-        else:  # refused or lost: the next target tries again
-            self.speed_command.failed()
-            self._note(f"speed V = {v:g} m/s not commanded: {e.refused}")
-
-    def _leg_flown(self) -> None:
-        leg = self.leg_speeds.end_leg()
-        if leg is not None and leg.off:
-            v = self.leg_speeds.v
-            self._note(f"leg {leg.index} flown at {leg.vmax_m_s:.2f} m/s, V = {v:g} m/s "
-                       f"({(leg.vmax_m_s / v - 1) * 100:+.0f} %, over {self.leg_speeds.tolerance:.0%} off)")
-
     # ===================================================================== the state machine
 
     def _step(self, event) -> None:
@@ -766,108 +271,6 @@ class AgentCore:
         self._note(f"mission over ({'success' if success else 'failure'}): {reason}")
         self._out.append(Finished())
 
-    # ===================================================================== commands, waypoints
-
-    def _takeoff(self, altitude_m: float) -> None:
-        """NAV_TAKEOFF from the ground; a climb with a position target when already airborne
-        (ArduPilot refuses a takeoff in the air). The deadline: ``agent.takeoff_timeout_s`` of
-        autopilot time."""
-        position = self.tracker.position()
-        here = position or self.tracker.frame.geo_to_arena(self.tracker.frame.origin)[:2]
-        self.takeoff_rel_alt = self.tracker.relative_altitude_of(here[0], here[1], altitude_m)
-        wait_ms = int(self.agent_cfg.takeoff_timeout_s * 1000)
-        self.takeoff_deadline_ms = (self.tracker.clock.now_ms or 0) + wait_ms
-        airborne = self.tracker.airborne(bool(self.last_armed), min(0.5, 0.5 * altitude_m))
-        if airborne and position is not None:
-            self.target = (position[0], position[1], altitude_m)
-            self._send_target()
-            return
-        self._out.append(Command(sm.Command.TAKEOFF, altitude_m=self.takeoff_rel_alt))
-
-    def _fenced(self, x: float, y: float, alt: float, fallback=None):
-        """The fence (mission.fence: arena box less the margin, altitude limits); adjustments are counted."""
-        a = self.agent_cfg
-        fenced = clamp_to_geofence(x, y, alt, self.config.world.arena, a.altitude_min_m, a.altitude_max_m,
-                                   fallback=fallback, margin=a.geofence_margin_m)
-        if fenced.adjusted:
-            self.summary.geofence_adjusted += 1
-            self._note(f"geofence: {fenced.reason}")
-        return fenced
-
-    def _send_target(self) -> None:
-        """Send the current target — every position target leaves through here, fenced."""
-        if self.target is None:
-            return
-        fenced = self._fenced(*self.target, fallback=self._last_sent_target)
-        self.target = self._last_sent_target = (fenced.x, fenced.y, fenced.alt)
-        self._out.append(SendTarget(*self.tracker.global_target(*self.target)))
-        self.summary.targets_sent += 1
-        if self.speed_command.target_sent():  # V after the GUIDED session's first target (agent.speed)
-            self._out.append(CommandSpeed(self.config.mission.speed))
-
-    def send_waypoint(self, waypoint, altitude_m: float) -> list:
-        """SendWaypoint's effect, as actions (also for tests of the fence's send path)."""
-        saved, self._out = self._out, []
-        self._send_waypoint(waypoint, altitude_m)
-        out, self._out = self._out, saved
-        return out
-
-    def takeoff(self, altitude_m: float) -> list:
-        saved, self._out = self._out, []
-        self._takeoff(altitude_m)
-        out, self._out = self._out, saved
-        return out
-
-    def _send_waypoint(self, waypoint, altitude_m: float) -> None:
-        a = self.agent_cfg
-        fenced = self._fenced(waypoint[0], waypoint[1], altitude_m, fallback=self.target)
-        leg_start = self.tracker.position() or fenced.point
-        self.target = (fenced.x, fenced.y, fenced.alt)
-        now_ms = self.tracker.clock.now_ms or 0
-        # a leg lasts at least one sensor period (mission.legs): the fast simulator's rule
-        self.progress = TargetProgress(fenced.point, now_ms, self.acceptance_m, int(a.waypoint_resend_s * 1000),
-                                       min_leg_ms=min_leg_ms(self.config.mission.sensor_rate))
-        self._send_target()
-        self.summary.waypoints += 1
-        self.leg_speeds.start_leg(self.decisions, math.dist(leg_start, fenced.point))
-        t = self.tracker.mission_time()
-        number = self.decisions
-        self.decisions += 1
-        self._broadcast_own(leg_start, fenced.point, plan_record=dict(n=number, wp=list(fenced.point),
-                                                                      ls=list(leg_start), t=t,
-                                                                      peers=list(self.last_plan_peers)))
-        self._journal("sync")
-        leg = make_leg(leg_start, fenced.point, t, self.config.mission.speed)
-        self._observe("on_plan", self.sysid, t, leg_start, self.last_plan, leg)
-
-    def _next_batch(self) -> int:
-        batch = self.batch
-        self.batch = tunnel.next_batch_id(batch)
-        return batch
-
-    def _broadcast_own(self, leg_start, waypoint, plan_record: dict | None = None) -> None:
-        """Our unsent samples (in chunks the codec can carry), the first chunk with the plan."""
-        samples = self.obs.take_unsent()
-        t = self.tracker.mission_time()
-        first = True
-        while first or samples:
-            chunk, samples = samples[:MAX_SAMPLES_PER_UPDATE], samples[MAX_SAMPLES_PER_UPDATE:]
-            batch = self._next_batch()
-            with_plan = first and waypoint is not None
-            if first and plan_record is not None:
-                self._journal("append", "plan", batch=batch, **plan_record)
-            if chunk or with_plan:
-                self._out.append(Broadcast(PeerUpdate(self.sysid, batch, t, tuple(chunk),
-                                                      leg_start if with_plan else None,
-                                                      waypoint if with_plan else None)))
-            first = False
-
-    def _broadcast_final(self) -> None:
-        if self.final_broadcast_sent:
-            return
-        self.final_broadcast_sent = True
-        self._broadcast_own(None, None)
-
     # ===================================================================== reporting
 
     def _journal(self, method: str, *args, **kwargs) -> None:
@@ -884,10 +287,16 @@ class AgentCore:
 
     def note(self, text: str) -> list:
         """A shell's line for the summary, log and observer (a command's outcome, a stop failure)."""
+        return self._actions_of(self._note, text)
+
+    def _actions_of(self, rule, *args) -> list:
+        """The actions ``rule(*args)`` emits, apart from those of the event being handled."""
         saved, self._out = self._out, []
-        self._note(text)
-        out, self._out = self._out, saved
-        return out
+        try:
+            rule(*args)
+            return self._out
+        finally:
+            self._out = saved
 
     def fill_summary(self, wall_s: float) -> AgentSummary:
         s = self.summary
