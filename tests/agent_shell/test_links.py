@@ -106,15 +106,17 @@ def test_fake_autopilot_timeouts_other_systems_garbage_and_failing_handlers():
 def test_agent_whose_arming_is_denied_fails_cleanly(make_stub):
     """A refused ARM is retried with back-off for agent.arm_ready_timeout_s of autopilot time (the
     firmware's start-up refuses it for ~40 s); a refusal that outlasts it fails, with its reason."""
-    config = case1(1, "agent.command_timeout_s=0.5", "agent.arm_ready_timeout_s=4")
+    config = case1(1, "agent.command_timeout_s=0.5", "agent.arm_ready_timeout_s=8")
     stub = make_stub(config, speedup=10.0)
     stub.inject_fault("deny_arm", 1)
     spec = specs_for(stub, config)[0]
     summary = run_in_loop(MissionAgent(spec).run(), 40)
     assert summary.final_phase == "failed" and not summary.success
     assert summary.reason == "arm rejected (MAV_RESULT_FAILED: Fault injected (deny_arm)) 3 times"
-    # back-off 1, 2, 4 s within the 4 s window (1 + 2 + 1 s), then the state machine's two retries at once
-    assert 4 <= summary.commands["rejected"] <= 7, summary.commands
+    # back-off 1, 2, 4 s within the 8 s window (each refusal's STATUSTEXT wait, 0.05 s of wall, is 0.5 s
+    # of autopilot time at 10x: ~4 refusals on an idle host, 3 under load), then the state machine's
+    # two retries at once. (A 4 s window left 2 refusals in it and no margin under load.)
+    assert 4 <= summary.commands["rejected"] <= 9, summary.commands
     assert summary.arming["reasons"] == ["Fault injected (deny_arm)"]
     assert not stub.vehicle_state(1)["armed"]
 
