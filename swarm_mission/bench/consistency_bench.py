@@ -84,7 +84,10 @@ def full_stack(config_path: Path, seed: int, speedup: float, vehicles: int | Non
             "released_silent": ls.get("released_silent"), "released_vehicle_dead": ls.get("released_vehicle_dead"),
             "planning_ms_median": statistics.median(planning) if planning else None,
             "mission_start_spread_s": s.get("mission_start_spread_s"), "crashed_agents": s.get("crashed_agents"),
-            "ended_by": s.get("ended_by")}
+            "ended_by": s.get("ended_by"),
+            # issue 14: the legs flown at V (ArduCopter's WPNAV_SPEED is 10 m/s; the agents command V)
+            "leg_speed_median_vs_v": (s.get("leg_speed") or {}).get("median_vs_v"),
+            "clock_reference": s.get("clock_reference")}
 
 
 def summarize(rows: list[dict], fast: list[dict]) -> dict:
