@@ -576,6 +576,7 @@ class AgentCore:
                           getattr(plan, "samples_used", None))
         if not plan.first_decision:  # an observer may draw the GP (optional: on_model)
             self._observe("on_model", self.sysid, e.inputs.mission_time, e.inputs.X, e.inputs.y, plan.hyper)
+        self.summary.escapes += int(getattr(plan, "escaped", False))  # planner.optimizer = "algorithm1-escape"
         self.warm_start = plan.hyper
         self.last_plan = plan
         self.last_plan_peers = sorted(p.vehicle for p in e.inputs.peer_plans)

@@ -15,8 +15,10 @@ from .sitl import SitlSection
 Point = tuple[float, float]
 VARIANTS = ("bayes-swarm", "sync", "explorative", "no-penalty", "exhaustive")
 Variant = Literal["bayes-swarm", "sync", "explorative", "no-penalty", "exhaustive"]
-OPTIMIZERS = ("algorithm1", "global")
-Optimizer = Literal["algorithm1", "global"]
+# "algorithm1-escape": Algorithm 1's solve, and the global search for a decision whose leg would be
+# shorter than one sample spacing (the literal solve's stall; docs/algorithm.md, "The optimizer")
+OPTIMIZERS = ("algorithm1", "global", "algorithm1-escape")
+Optimizer = Literal["algorithm1", "global", "algorithm1-escape"]
 # σ_n² ≥ 1e-4 on unit-variance targets is σ_n ≥ 1e-2·std(y): MATLAB fitrgp's default SigmaLowerBound
 # (the paper's GP ran in MATLAB R2017b); the evidence and the measured sensitivity: docs/algorithm.md.
 NOISE_FLOOR_DEFAULT = 1e-6
@@ -139,7 +141,7 @@ class PlannerSection:
     hyper_maxiter: int = 30  # L-BFGS-B iterations per hyperparameter refit
     hyper_fit_points: int = 250  # likelihood maximized on an evenly thinned subset this big (0: all)
     pending_merge: float = 0.125  # merge a leg's pending samples closer than this many length scales (0: exact)
-    optimizer: Optimizer = "algorithm1"  # acquisition search: Algorithm 1 line 8 read literally, or "global"
+    optimizer: Optimizer = "algorithm1"  # acquisition search: Algorithm 1 line 8 read literally, "global", or "algorithm1-escape"
     noise_floor: float = NOISE_FLOOR_DEFAULT  # lower bound of the GP's σ_n² (normalized targets), docs/algorithm.md
 
     def _check(self):

@@ -97,6 +97,7 @@ def vehicle_entry(sysid: int, summary: dict | None, state, n_obs: int, rmse: flo
         "tunnel_frames_dropped": tunnel.get("dropped_malformed"),
         "tunnel_duplicates": tunnel.get("duplicates"),
         "decisions": s.get("decisions", state.decisions if state is not None else None),
+        "escapes": s.get("escapes"),  # planner.optimizer = "algorithm1-escape": stalled solves handed to "global"
         "planning_ms": [float(v) for v in planning],
         "planning_ms_median": median(planning),
         "planning_ms_p95": percentile(planning, 95.0),

@@ -32,7 +32,8 @@ class PlannerParams:
     hyper_maxiter: int = 30
     hyper_fit_points: int = 250
     pending_merge: float = 0.125
-    optimizer: str = "algorithm1"  # "algorithm1": Algorithm 1 line 8 as written; "global": scan + multi-start
+    optimizer: str = "algorithm1"  # "algorithm1": Algorithm 1 line 8 as written; "global": scan + multi-start;
+    # "algorithm1-escape": line 8, and "global" for a decision whose leg is shorter than sample_spacing
     noise_floor: float = NOISE_FLOOR_DEFAULT  # lower bound of σ_n² (normalized targets), GPBounds.for_arena
 
     def __post_init__(self):
@@ -47,6 +48,11 @@ class PlannerParams:
     def reach(self) -> float:
         """V·T: the longest leg (Eq. constraint)."""
         return self.speed * self.horizon
+
+    @property
+    def sample_spacing(self) -> float:
+        """V / sensor rate: the distance between two samples along a leg (m)."""
+        return self.speed / self.sensor_rate
 
 
 def params_from_config(config: MissionConfig, variant: str | None = None) -> PlannerParams:

@@ -41,7 +41,8 @@ class Plan:
     pending_known: int = 0  # peers' pending samples before reduction
     clipped: bool = False  # Sync only: the leg had to be shortened to stay in the arena
     lipschitz: float | None = None  # the L the penalty used (planner.lipschitz, or its estimate)
-    optimizer: str = ""  # which acquisition search chose the waypoint ("algorithm1" or "global")
+    optimizer: str = ""  # which acquisition search chose the waypoint ("algorithm1" or "global"); first decisions: planner.optimizer
+    escaped: bool = False  # "algorithm1-escape" only: line 8's solve stalled (``stalled``), the global search chose
     hyper: GPHyper | None = None  # fitted GP hyperparameters: pass back as warm_start next time
     timings_ms: dict = field(default_factory=dict)
 
@@ -190,6 +191,32 @@ class Acquisition:
         return inner * gamma, d_inner * gamma[:, None] + inner[:, None] * d_gamma
 
 
+ESCAPE_OPTIMIZER = "algorithm1-escape"
+
+
+def stalled(waypoint, position, params: PlannerParams) -> bool:
+    """The literal solve's stall: a waypoint closer to the robot than one sample spacing (V / sensor
+    rate), a leg that gathers at most one new sample (docs/algorithm.md, "The optimizer")."""
+    return math.dist((float(waypoint[0]), float(waypoint[1])), position) < params.sample_spacing
+
+
+def _line8_solve(objective, position, best_observed, params: PlannerParams) -> Maximum:
+    """Algorithm 1 line 8 as written: one gradient-based solve started at x̂₀ (docs/algorithm.md, "The optimizer")."""
+    if params.variant == "sync":
+        return local_max_on_circle(objective, position, params.reach, params.arena, toward=best_observed)
+    return local_max_in_disk(objective, position, params.reach, params.arena, start=best_observed)
+
+
+def _global_search(objective, position, x_star, best_observed, params: PlannerParams, rng) -> Maximum:
+    """The enhancement "global": a candidate scan, then local refinements from the best few."""
+    if params.variant == "sync":
+        return maximize_on_circle(objective, position, params.reach, params.arena,
+                                  candidates=params.optimizer_candidates, starts=params.optimizer_starts, rng=rng)
+    # Seeds: the reachable point closest to x̄*, and to the best observation (Algorithm 1's x̂₀).
+    return maximize_in_disk(objective, position, params.reach, params.arena, candidates=params.optimizer_candidates,
+                            starts=params.optimizer_starts, seeds=np.vstack([x_star, best_observed]), rng=rng)
+
+
 @dataclass
 class Decision:
     """Everything one decision built, for the planner's caller and the benchmark's checks."""
@@ -272,21 +299,13 @@ def decide(position, X, y, peer_plans, params: PlannerParams, mission_time: floa
                  else float(params.lipschitz))
     objective = Acquisition(position, x_star, sigma_field, alpha, params, W, peer_mean, peer_std, lipschitz)
     best_observed = Xd[int(np.argmax(yd))]  # Algorithm 1 line 7: x̂₀
-    if params.optimizer == "algorithm1":
-        # Line 8 as written: one gradient-based solve started at x̂₀ (docs/algorithm.md, "The optimizer").
-        if params.variant == "sync":
-            best = local_max_on_circle(objective, position, params.reach, params.arena, toward=best_observed)
-        else:
-            best = local_max_in_disk(objective, position, params.reach, params.arena, start=best_observed)
-    elif params.variant == "sync":
-        best = maximize_on_circle(objective, position, params.reach, params.arena,
-                                  candidates=params.optimizer_candidates, starts=params.optimizer_starts, rng=rng)
+    if params.optimizer == "global":
+        best, search = _global_search(objective, position, x_star, best_observed, params, rng), "global"
     else:
-        # Seeds: the reachable point closest to x̄*, and to the best observation (Algorithm 1's x̂₀).
-        seeds = np.vstack([x_star, best_observed])
-        best = maximize_in_disk(objective, position, params.reach, params.arena,
-                                candidates=params.optimizer_candidates, starts=params.optimizer_starts, seeds=seeds,
-                                rng=rng)
+        best, search = _line8_solve(objective, position, best_observed, params), "algorithm1"
+    escaped = params.optimizer == ESCAPE_OPTIMIZER and stalled(best.point, position, params)
+    if escaped:  # the stall's signature: this one decision takes the global search instead
+        best, search = _global_search(objective, position, x_star, best_observed, params, rng), "global"
     watch.lap("optimize")
 
     omega, sigma, gamma = (float(v[0]) for v in objective.terms(best.point.reshape(1, 2)))
@@ -296,7 +315,7 @@ def decide(position, X, y, peer_plans, params: PlannerParams, mission_time: floa
         x_star=(float(x_star[0]), float(x_star[1])),
         alpha=alpha, omega=omega, sigma=sigma, gamma=gamma, acquisition=best.value,
         samples_seen=seen, samples_used=Xd.shape[0], pending_used=pending_used, pending_known=pending_known,
-        clipped=best.clipped, lipschitz=lipschitz, optimizer=params.optimizer, hyper=gp.hyper_,
+        clipped=best.clipped, lipschitz=lipschitz, optimizer=search, escaped=escaped, hyper=gp.hyper_,
         timings_ms=watch.finish(),
     )
     return Decision(plan, objective, gp, conditioned, best)

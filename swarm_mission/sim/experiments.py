@@ -55,9 +55,12 @@ class Row:
 
 # The variants named after the paper, each with the config's defaults (planner.optimizer = algorithm1).
 PAPER_ROWS = tuple(Row(v, v) for v in VARIANTS)
-# Beside them: the global optimizer, the GP noise floor at two more values, and L estimated (issue 11).
+# Beside them: the global optimizer, the GP noise floor at two more values, and L estimated (issue 11);
+# the literal optimizer with its stall escape (docs/algorithm.md, "The optimizer").
 SENSITIVITY_ROWS = (
     Row("bayes-swarm/global", "bayes-swarm", ("planner.optimizer=global",), "Bayes-Swarm, global optimizer"),
+    Row("bayes-swarm/algorithm1-escape", "bayes-swarm", ("planner.optimizer=algorithm1-escape",),
+        "Bayes-Swarm, line 8 + stall escape"),
     Row("bayes-swarm/noise_floor=1e-8", "bayes-swarm", ("planner.noise_floor=1e-8",), "Bayes-Swarm, σ_n² ≥ 1e-8"),
     Row("bayes-swarm/noise_floor=1e-4", "bayes-swarm", ("planner.noise_floor=1e-4",), "Bayes-Swarm, σ_n² ≥ 1e-4"),
     Row("bayes-swarm/lipschitz=estimate", "bayes-swarm", ("planner.lipschitz=estimate",),
@@ -152,7 +155,15 @@ def write_results_json(path: Path, experiment: str, cells: Sequence[Cell], rows:
 
 # --- Experiment 1: Table 1 ---------------------------------------------------------------------
 
-def table1_rows(variants: Sequence[str] = VARIANTS, sensitivity: bool = True) -> list[Row]:
+ROW_NAMES = tuple(r.name for r in (*PAPER_ROWS, *SENSITIVITY_ROWS))
+
+
+def table1_rows(variants: Sequence[str] = VARIANTS, sensitivity: bool = True,
+                names: Sequence[str] | None = None) -> list[Row]:
+    """The rows to run: the paper's for ``variants`` (and, with ``sensitivity``, their sensitivity
+    rows); ``names`` instead picks rows by name, in the table's order."""
+    if names is not None:
+        return [r for r in (*PAPER_ROWS, *SENSITIVITY_ROWS) if r.name in names]
     rows = [r for r in PAPER_ROWS if r.variant in variants]
     if sensitivity:
         rows += [r for r in SENSITIVITY_ROWS if r.variant in variants]
@@ -257,10 +268,11 @@ def table1_markdown(cells: Sequence[Cell], *, seeds: int, command: str = "") -> 
 def run_table1(executor, *, out: Path, seeds: int, config_dir: str | Path = "configs", robots: int = 5,
                cases: Sequence[str] = CASES, variants: Sequence[str] = VARIANTS, overrides: Sequence[str] = (),
                progress: bool = True, plots: bool = True, command: str = "", sensitivity: bool = True,
-               commit: str | None = None, date: str | None = None) -> list[Cell]:
+               row_names: Sequence[str] | None = None, commit: str | None = None, date: str | None = None
+               ) -> list[Cell]:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    table_rows = table1_rows(variants, sensitivity)
+    table_rows = table1_rows(variants, sensitivity, row_names)
     specs = table1_specs(config_dir, seeds, robots=robots, cases=cases, overrides=overrides, rows=table_rows)
     rows = run_sweep(specs, executor, description="table1", progress=progress)
     write_csv(rows, out / "results.csv")

@@ -47,6 +47,12 @@ def _names(allowed):
     return parse
 
 
+def _row_names(text: str) -> list[str]:
+    from swarm_mission.sim.experiments import ROW_NAMES  # only when asked: the simulator is a slow import
+
+    return _names(ROW_NAMES)(text)
+
+
 def _common(parser: argparse.ArgumentParser, default_out: str) -> None:
     parser.add_argument("--seeds", type=int, default=10, help="seeds per cell (default 10)")
     parser.add_argument("--out", default=default_out, help=f"output folder (default {default_out})")
@@ -74,7 +80,10 @@ def register(subparsers) -> None:
     table1.add_argument("--variants", type=_names(VARIANTS), default=list(VARIANTS), metavar="LIST",
                         help=f"comma-separated planner variants (default all: {','.join(VARIANTS)})")
     table1.add_argument("--no-sensitivity", action="store_true",
-                        help="only the paper's variants (no global-optimizer, noise-floor and estimated-L rows)")
+                        help="only the paper's variants (no global-optimizer, escape, noise-floor and estimated-L rows)")
+    table1.add_argument("--rows", type=_row_names, metavar="LIST",
+                        help="only these rows, by name (e.g. bayes-swarm,bayes-swarm/algorithm1-escape; "
+                             "default: as --variants and --no-sensitivity say)")
     table1.set_defaults(func=run_table1)
 
     scaling = which.add_parser("scaling", help="Case 2: tau, delta and planning time vs swarm size")
@@ -84,7 +93,7 @@ def register(subparsers) -> None:
     scaling.add_argument("--config", default="configs/case2.toml", help="mission TOML (default configs/case2.toml)")
     scaling.add_argument("--mapping-robots", type=int, default=10,
                          help="score this many robots' models for the swarm δ (evenly spread; default 10)")
-    scaling.add_argument("--optimizers", type=_names(OPTIMIZERS), default=list(OPTIMIZERS),
+    scaling.add_argument("--optimizers", type=_names(OPTIMIZERS), default=["algorithm1", "global"],
                          help="one curve per planner.optimizer (default: algorithm1,global)")
     scaling.add_argument("--seeds-at", type=_size_seeds, default={}, metavar="SIZE=K,...",
                          help="seeds for some sizes instead of --seeds (e.g. 100=2)")
@@ -112,7 +121,7 @@ def run_table1(args) -> int:
         cells = table1(executor, out=Path(args.out), seeds=args.seeds, config_dir=args.configs, robots=args.robots,
                        cases=args.cases, variants=args.variants, overrides=args.overrides,
                        progress=not args.quiet, plots=not args.no_plots, command=_command_line(),
-                       sensitivity=not args.no_sensitivity, **_provenance())
+                       sensitivity=not args.no_sensitivity, row_names=args.rows, **_provenance())
     print((Path(args.out) / "table1.md").read_text())
     print(f"wrote {args.out}/results.csv, table1.md, table1.json{'' if args.no_plots else ' and PNG plots'} "
           f"({len(cells)} cells)")
