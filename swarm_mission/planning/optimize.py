@@ -9,6 +9,9 @@ Two searches (``planner.optimizer``, docs/algorithm.md "The optimizer"):
   then SLSQP (disk) or a bounded 1-D search on the angle (circle) from the best few
   (``maximize_in_disk``, ``maximize_on_circle``).
 
+``algorithm1-escape`` uses both: the first, and the second for a decision the first stalls in
+(the rule is ``planner.decide``'s).
+
 The answer is always re-projected and re-evaluated, so an optimizer excursion can never return
 an infeasible waypoint.
 """

@@ -247,3 +247,24 @@ def test_the_planner_keeps_a_peer_whose_sysid_equals_our_fan_position():
     plan = plan_next_waypoint((0.5, 0.5), X, y, [peer], params, 1.0, rng, robot_index=2, n_robots=3,
                               decision_index=1)
     assert plan.pending_known > 0  # the peer's leg counts (before: dropped as if it were our own)
+
+
+def test_escaped_plans_are_counted_in_the_agent_summary():
+    """planner.optimizer = "algorithm1-escape": a Plan with escaped=True (the stalled line-8 solve
+    handed to the global search) counts once in summary.json's ``escapes``."""
+    from dataclasses import replace
+
+    d = Drive(config("mission.robots=1", "planner.optimizer=algorithm1-escape"))
+    d.searching()
+    assert d.core.summary.escapes == 0  # the first decision is takeFirstDecision's fan
+    x, y = d.core.last_plan.waypoint
+    for _ in range(30):  # arrive at the first waypoint: the next decision is asked for
+        out = d.fix(x, y, d.core.rules.altitude_m)
+        if of(out, ac.Plan):
+            break
+    plan = of(out, ac.Plan)[0]
+    inputs = d.core.plan_inputs(plan.request_id, plan.first)
+    decision = take_decision(plan_next_waypoint, inputs, d.core.params, d.core.rng)
+    d.feed(ac.PlanComputed(plan.request_id, replace(decision, escaped=True), 1.0, inputs))
+    assert d.core.state.phase is P.TRANSIT
+    assert d.core.fill_summary(1.0).escapes == 1

@@ -1,6 +1,8 @@
-"""planner.optimizer = "algorithm1" (Algorithm 1 line 8 as written), the noise floor and the estimated L."""
+"""planner.optimizer = "algorithm1" (Algorithm 1 line 8 as written) and "algorithm1-escape" (its stall
+escape), the noise floor and the estimated L."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -10,7 +12,7 @@ from hypothesis import strategies as st
 from swarm_mission.planning.gp import GaussianProcess, GPBounds
 from swarm_mission.planning.optimize import feasible_arc, local_max_in_disk, local_max_on_circle
 from swarm_mission.planning.params import PlannerParams
-from swarm_mission.planning.planner import decide, estimate_lipschitz, fit_model
+from swarm_mission.planning.planner import decide, estimate_lipschitz, fit_model, stalled
 
 from test_planner import case1_params, field, scene
 
@@ -81,13 +83,67 @@ def test_feasible_arc_holds_the_angle_or_the_nearest_arc():
 
 
 @pytest.mark.parametrize("variant", ["bayes-swarm", "sync", "explorative", "no-penalty"])
-def test_both_optimizers_give_feasible_plans_that_say_which(variant):
+def test_every_optimizer_gives_feasible_plans_that_say_which_search_chose(variant):
     X, y, plans, pos = scene(3)
-    for optimizer in ("algorithm1", "global"):
+    for optimizer in ("algorithm1", "global", "algorithm1-escape"):
         p = case1_params(variant=variant, optimizer=optimizer)
         plan = decide(pos, X, y, plans, p, 30.0, np.random.default_rng(0), decision_index=2).plan
-        assert plan.optimizer == optimizer
+        expected = {"algorithm1": "algorithm1", "global": "global"}.get(optimizer) or (
+            "global" if plan.escaped else "algorithm1")
+        assert plan.optimizer == expected
+        assert plan.escaped == (optimizer == "algorithm1-escape" and stalled(plan_of(pos, X, y, plans, p), pos, p))
         assert np.linalg.norm(np.array(plan.waypoint) - pos) <= p.reach + 1e-9
+
+
+def plan_of(pos, X, y, plans, params, t=30.0, seed=0, optimizer="algorithm1"):
+    """The waypoint ``optimizer`` gives for this decision (default: line 8's literal solve)."""
+    return decide(pos, X, y, plans, replace(params, optimizer=optimizer), t, np.random.default_rng(seed),
+                  decision_index=2).plan.waypoint
+
+
+def stall_scene():
+    """The stall: every sample within 0.25 m of the robot (less than the 0.5 m reach), peaked where it
+    stands, so x̂₀ is the robot's own position and a local maximum of the acquisition."""
+    position = np.array([1.2, 1.2])
+    r = np.sqrt(np.linspace(0.0, 1.0, 60)) * 0.25
+    theta = np.arange(60) * 2.399963
+    X = position + np.column_stack([r * np.cos(theta), r * np.sin(theta)])
+    return X, np.exp(-((X - position) ** 2).sum(1) / 0.1), tuple(position)
+
+
+@pytest.mark.parametrize("t", [10.0, 33.0])
+def test_escape_takes_the_global_search_when_the_literal_solve_stalls(t):
+    X, y, pos = stall_scene()
+    params = case1_params()
+    assert params.sample_spacing == pytest.approx(0.1)  # V / sensor rate
+    literal = decide(pos, X, y, [], params, t, np.random.default_rng(0), decision_index=3).plan
+    assert math.dist(literal.waypoint, pos) < params.sample_spacing  # the stall: at most one new sample
+    assert literal.optimizer == "algorithm1" and not literal.escaped
+
+    escape_params = replace(params, optimizer="algorithm1-escape")
+    escaped = decide(pos, X, y, [], escape_params, t, np.random.default_rng(0), decision_index=3).plan
+    assert escaped.escaped and escaped.optimizer == "global"
+    assert math.dist(escaped.waypoint, pos) > 0.9 * params.reach  # out to the unsampled ring, a full leg
+    assert escaped.acquisition > literal.acquisition
+    globally = decide(pos, X, y, [], replace(params, optimizer="global"), t, np.random.default_rng(0),
+                      decision_index=3).plan
+    assert escaped.waypoint == globally.waypoint  # the same code path as "global", the same random stream
+    assert not globally.escaped
+
+
+@settings(max_examples=8, deadline=None)
+@given(seed=st.integers(0, 10**6), t=st.floats(0.0, 100.0),
+       variant=st.sampled_from(["bayes-swarm", "sync", "explorative", "no-penalty"]))
+def test_escape_keeps_every_waypoint_of_the_literal_solve_that_is_a_leg(seed, t, variant):
+    X, y, plans, pos = scene(seed)
+    params = case1_params(variant=variant)
+    literal = plan_of(pos, X, y, plans, params, t, seed)
+    plan = decide(pos, X, y, plans, replace(params, optimizer="algorithm1-escape"), t, np.random.default_rng(seed),
+                  decision_index=2).plan
+    if math.dist(literal, pos) >= params.sample_spacing:
+        assert plan.waypoint == literal and not plan.escaped and plan.optimizer == "algorithm1"
+    else:
+        assert plan.escaped and plan.waypoint == plan_of(pos, X, y, plans, params, t, seed, optimizer="global")
 
 
 def test_global_search_is_at_least_as_good_as_the_local_solve():

@@ -140,3 +140,18 @@ def test_observer_sees_the_mission_from_start_to_end(case1):
     assert math.hypot(position[0] - 1.9, position[1] - 2.3) <= 0.05 + 1e-9
     assert len(observer.of("observation")) == sum(r.samples_taken for r in result.per_robot)
     assert len(observer.of("plan")) == result.decisions
+
+
+def test_escaped_decisions_are_counted_per_robot_and_per_mission(case1):
+    """Plan.escaped ("algorithm1-escape" handed a stalled solve to the global search) is counted."""
+    from swarm_mission.planning.planner import Plan
+
+    def every_third_escapes(position, X, y, peer_plans, params, t, rng, *, decision_index=1, **_):
+        return Plan(waypoint=(position[0] + 0.25, position[1]), first_decision=decision_index == 0,
+                    escaped=decision_index % 3 == 2)
+
+    result = simulate(case1("mission.robots=2", "mission.t_max=20.0"), planner=every_third_escapes, mapping="none")
+    per_robot = [r.escapes for r in result.per_robot]
+    assert per_robot == [sum(1 for k in range(r.decisions) if k % 3 == 2) for r in result.per_robot]
+    assert result.escapes == sum(per_robot) > 0
+    assert result.summary()["escapes"] == result.escapes and f"escapes={result.escapes}" in result.one_line()

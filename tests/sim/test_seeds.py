@@ -53,8 +53,17 @@ def test_distinct_taus_counts_missions_not_seeds():
     assert distinct_taus(rows) == 2
 
 
+@pytest.mark.parametrize("optimizer", ["algorithm1", "global", "algorithm1-escape"])
+def test_every_optimizer_value_loads_into_the_planner(optimizer):
+    from swarm_mission.planning.params import params_from_config
+
+    config = load_config(CONFIGS / "case2-drone.toml", [f"planner.optimizer={optimizer}"])
+    assert config.planner.optimizer == optimizer == params_from_config(config).optimizer
+
+
 @pytest.mark.parametrize("override, key", [
     ("planner.optimizer=sunflower", "planner.optimizer"),
+    ("planner.optimizer=escape", "planner.optimizer"),
     ("planner.noise_floor=0", "planner.noise_floor"),
     ("planner.lipschitz=guess", "planner.lipschitz"),
     ("world.start_jitter_m=-1", "world.start_jitter_m"),
