@@ -81,3 +81,32 @@ def test_experiment_tables_and_headlines_come_from_the_committed_results(name):
                    and m["robots"] == cell.robots]
         assert len(members) == cell.missions
         assert sum(bool(m["found"]) for m in members) == round((cell.success or 0) * cell.missions)
+
+
+def stall_escape_line(row: dict) -> str:
+    """One row of docs/algorithm.md's stall-escape table, from docs/results/stall-escape.json."""
+    def tau(value):
+        return "–" if value is None else f"{value:.3f}"
+
+    seeds = row["per_seed"]
+    return (f"| {row['case']} | {row['robots']} | {row['optimizer']} | {row['t_max']:g} | {row['found']}/{len(seeds)} | "
+            f"{tau(row['tau_median'])} | {', '.join(tau(s['tau'] if s['found'] else None) for s in seeds)} | "
+            f"{', '.join(str(s['decisions']) for s in seeds)} | {', '.join(str(s['escapes']) for s in seeds)} |")
+
+
+def test_stall_escape_table_comes_from_the_committed_results():
+    """docs/algorithm.md's measurement of planner.optimizer = "algorithm1-escape" is the committed record,
+    with every command that produced it; the record's medians are its per-seed figures'."""
+    import json
+    import statistics
+
+    text = (ROOT / "docs" / "algorithm.md").read_text()
+    record = json.loads((ROOT / "docs" / "results" / "stall-escape.json").read_text())
+    assert {r["optimizer"] for r in record["rows"]} == {"algorithm1", "algorithm1-escape", "global"}
+    for row in record["rows"]:
+        assert stall_escape_line(row) in text, row["optimizer"]
+        assert f"`{row['command']}`" in text
+        taus = [s["tau"] for s in row["per_seed"] if s["found"]]
+        assert row["tau_median"] == (statistics.median(taus) if taus else None)
+        assert row["found"] == len(taus) and [s["seed"] for s in row["per_seed"]] == row["seeds"]
+    assert record["commit"] in text and record["date"] in text
