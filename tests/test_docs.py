@@ -110,3 +110,22 @@ def test_stall_escape_table_comes_from_the_committed_results():
         assert row["tau_median"] == (statistics.median(taus) if taus else None)
         assert row["found"] == len(taus) and [s["seed"] for s in row["per_seed"]] == row["seeds"]
     assert record["commit"] in text and record["date"] in text
+
+
+def test_tie_order_table_comes_from_the_committed_results():
+    """docs/algorithm.md's choice 11 (simultaneous arrivals) quotes docs/results/tie-order.json row by row."""
+    import json
+
+    text = (ROOT / "docs" / "algorithm.md").read_text()
+    record = json.loads((ROOT / "docs" / "results" / "tie-order.json").read_text())
+    assert record["rows"] and record["commit"] in text
+
+    def fmt(tau):
+        return "–" if tau is None else f"{tau:.3f}"
+
+    for r in record["rows"]:
+        line = (f"| {r['case']} | {r['robots']} | {r['optimizer']} | {r['radio_latency_s']:g} | {r['found']} | "
+                + ", ".join(fmt(x["tau"]) for x in r["runs"]) + f" | **{fmt(r['tau_median'])}** | "
+                + ", ".join(str(x["decisions"]) for x in r["runs"]) + " |")
+        assert line in text, line
+        assert "radio.latency_s" in r["command"] and r["command"].startswith("swarm-mission fastsim")
