@@ -80,9 +80,9 @@ def test_sim_with_the_ardupilot_backend_and_the_stub_standing_in(tmp_path):
 @pytest.mark.integration
 @pytest.mark.slow
 @pytest.mark.timeout(150)
-def test_a_binary_that_dies_mid_mission_is_reported_and_its_agent_ends_on_its_watchdog(tmp_path):
-    """Vehicle 2's binary is killed mid-mission: the run says so (a note, ``autopilot_exits``), vehicle
-    2's agent ends on its link watchdog without crashing, and vehicle 1 flies on to its own ending."""
+def test_a_binary_that_dies_mid_mission_is_reported_and_its_agent_is_stopped(tmp_path):
+    """Vehicle 2's binary is killed mid-mission: the run says so (a note, ``autopilot_exits``) and asks
+    vehicle 2's agent to stop (it ends without crashing), and vehicle 1 flies on to its own ending."""
     out = tmp_path / "run"
     argv = [sys.executable, *CLI, "sim", "configs/case1.toml", "--vehicles", "2", "--speedup", "10",
             "--out", str(out), "--ground", "", "--no-display", "--base-port", "25700",
@@ -96,5 +96,7 @@ def test_a_binary_that_dies_mid_mission_is_reported_and_its_agent_ends_on_its_wa
     assert list(s["autopilot_exits"]) == ["2"] and s["autopilot_exits"]["2"]["status"] != 0, s["autopilot_exits"]
     assert any("vehicle 2's ArduPilot SITL exited" in n and "asked to stop" in n for n in s["notes"]), s["notes"]
     v1, v2 = sorted(s["per_vehicle"], key=lambda v: v["sysid"])
-    assert v2["final_state"] == "link_lost_hold" and v2["exit_code"] == 1, v2  # held for the link, then stopped
+    # stopped by the run: from link_lost_hold if its watchdog saw the silence first (idle host), else from
+    # wherever the stop request found it (a loaded host: the watchdog had not yet fired); never a crash
+    assert v2["exit_code"] == 1 and "stop" in v2["reason"] and not v2["success"], v2
     assert v1["exit_code"] == 0 and v1["decisions"] > v2["decisions"] > 0, (v1, v2)
