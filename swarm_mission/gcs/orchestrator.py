@@ -353,11 +353,10 @@ class Mission:
             sysid = int(name[len(AUTOPILOT_PREFIX):])
             self.autopilot_exits[sysid] = {"status": rc, "sim_time_s": self.sim_time}
             log_name = self.procs.children[name].log_path.name
-            agent = f"agent-{sysid}"
-            stopping = not self.req.in_process and agent in self.procs.alive([a for a in self.agent_names()
-                                                                               if a in self.procs.children])
+            agent = self.procs.children.get(f"agent-{sysid}")  # none with --in-process: one host for all
+            stopping = agent is not None and agent.returncode() is None
             if stopping:
-                self.procs.signal([agent], signal.SIGTERM)
+                self.procs.signal([f"agent-{sysid}"], signal.SIGTERM)
             self.notes.append(f"vehicle {sysid}'s ArduPilot SITL exited with status {rc} at sim time "
                               f"{self.sim_time:.1f} s (logs/{log_name})" + ("; its agent was asked to stop" if stopping else ""))
         return bool(names) and all(self.procs.children[n].returncode() is not None for n in names)
