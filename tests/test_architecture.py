@@ -15,7 +15,7 @@ PURE_FORBIDDEN = {"socket", "asyncio", "threading", "time", "rerun", "pymavlink"
                   "subprocess", "multiprocessing", "sitl_stub", "swarm_mission.sim", "swarm_mission.gcs",
                   "swarm_mission.observe", "swarm_mission.agent.shell"}
 PURE_PATHS = ["planning", "estimation", "geo.py", "types.py", "mission", "agent/state_machine.py", "agent/core.py",
-              "agent/core_events.py", "agent/core_startup.py", "agent/core_transit.py", "agent/core_sharing.py",
+              "agent/core_events.py", "agent/core_startup.py", "agent/core_transit.py", "agent/core_sharing.py", "agent/core_sequence.py",
               "agent/arming.py", "agent/speed.py"]
 # The tunnel codec uses pymavlink's generated classes at most as a codec, never a connection.
 CODEC_FORBIDDEN = PURE_FORBIDDEN - {"pymavlink"} | {"pymavlink.mavutil"}

@@ -23,7 +23,8 @@ state machine's (``state_machine``).
 By phase, in parts that ``AgentCore`` inherits (one object, one state): agent/core_startup.py
 (connecting, heartbeat, watchdog, arming, takeoff, start barrier), agent/core_transit.py (fixes
 and the autopilot clock, planning results, waypoints and the fence, the speed V),
-agent/core_sharing.py (samples, detector, tunnel in, broadcasts); the events and actions are
+agent/core_sharing.py (samples, detector, tunnel in, broadcasts), agent/core_sequence.py (decisions
+due at one instant go in a sequence, as in the paper's simulation); the events and actions are
 agent/core_events.py, re-exported here.
 """
 
@@ -37,7 +38,8 @@ from swarm_mission.agent.core_events import (  # noqa: F401 (re-exported: ac.Pos
     SpeedCommanded, StatusText, ArmRefused, ArmRetryDue, AutopilotHeartbeat, PositionFix, LandedState,
     NamedFloat, NamedInt, SwarmNamedInt, TunnelReceived, LinkSilence, PlanComputed, PlanError, SendTarget,
     SendPhase, SendDecision, SendReady, Command, RetryArm, CommandSpeed, StopCommand, Broadcast,
-    DECISION_DONE, Plan, Journal, Observe, Note, Finished)
+    DECISION_DONE, Plan, Journal, Observe, Note, Finished, TURN_NAME, SendTurn, TurnHoldTimer, TurnHoldDue)
+from swarm_mission.agent.core_sequence import SequenceRules
 from swarm_mission.agent.core_sharing import SharingRules
 from swarm_mission.agent.core_startup import StartUpRules
 from swarm_mission.agent.core_transit import TransitRules
@@ -55,7 +57,7 @@ from swarm_mission.planning.params import params_from_config
 from swarm_mission.protocol import tunnel
 
 
-class AgentCore(StartUpRules, TransitRules, SharingRules):
+class AgentCore(StartUpRules, TransitRules, SharingRules, SequenceRules):
     """The facade: the state, the way in (``feed``), the queries the shell makes, the state machine
     and reporting; the phase handlers are its parts' (agent/core_startup.py, core_transit.py,
     core_sharing.py)."""
@@ -107,6 +109,7 @@ class AgentCore(StartUpRules, TransitRules, SharingRules):
         self.arm_retry = ArmRetry(cfg.agent.arm_ready_timeout_s)  # fed by ArmRefused / StatusText
         self.speed_command = SpeedCommand()
         self.leg_speeds = LegSpeeds(cfg.mission.speed)
+        self._init_sequence()  # decisions due at one instant go in a sequence (agent/core_sequence.py)
         self._out: list = []
 
     # ===================================================================== the way in
@@ -194,6 +197,7 @@ class AgentCore(StartUpRules, TransitRules, SharingRules):
         self.state, actions = sm.step(self.state, event)
         for action in actions:
             self._execute(action)
+        self._sequence_upkeep()
         self._announce_decision()
 
     def _execute(self, action) -> None:
@@ -207,7 +211,7 @@ class AgentCore(StartUpRules, TransitRules, SharingRules):
         elif isinstance(action, sm.Takeoff):
             self._takeoff(action.altitude_m)
         elif isinstance(action, sm.StartPlanning):
-            self._out.append(Plan(action.request_id, action.first))
+            self._begin_plan(action.request_id, action.first)  # now, or after the peers ahead (core_sequence)
         elif isinstance(action, sm.SendWaypoint):
             self._send_waypoint(action.waypoint, action.altitude_m)
         elif isinstance(action, sm.BroadcastFound):
@@ -245,8 +249,10 @@ class AgentCore(StartUpRules, TransitRules, SharingRules):
     def _announce_decision(self) -> None:
         """DECIDING = 1 to our own autopilot as a decision begins (arrival, mission start), 0 once
         its waypoint is sent and its plan broadcast (protocol.decision). A simulator may hold its
-        clock meanwhile (sitl_stub's lockstep); a real autopilot forwards or ignores it."""
-        deciding = self.state.phase in DECIDING_PHASES and not self.finished
+        clock meanwhile (sitl_stub's lockstep); a real autopilot forwards or ignores it. Waiting for
+        peers ahead in the sequence is inside a decision only once they have all arrived: before
+        that, their legs must go on (agent/core_sequence.py)."""
+        deciding = self.state.phase in DECIDING_PHASES and not self.finished and (self.turn is None or self.turn.holding)
         if deciding == self.deciding or not self.agent_cfg.announce_decisions:
             return
         self.deciding = deciding
@@ -316,6 +322,7 @@ class AgentCore(StartUpRules, TransitRules, SharingRules):
         r = self.arm_retry
         s.arming = {"refusals": r.refusals, "reasons": list(r.reasons), "timeout_s": r.give_up_after_s}
         s.leg_speed = self.leg_speeds.summary()
+        s.sequence = self.sequence.as_dict()
         return s
 
 
@@ -327,5 +334,6 @@ _HANDLERS = {
     AutopilotHeartbeat: AgentCore._on_heartbeat, PositionFix: AgentCore._on_fix, LandedState: AgentCore._on_landed_state,
     NamedFloat: AgentCore._on_named_float, NamedInt: AgentCore._on_named_int,
     SwarmNamedInt: AgentCore._on_swarm_named_int, TunnelReceived: AgentCore._on_tunnel,
+    TurnHoldDue: AgentCore._on_turn_hold_due,
     LinkSilence: AgentCore._on_silence, PlanComputed: AgentCore._on_plan_computed, PlanError: AgentCore._on_plan_error,
 }

@@ -17,6 +17,7 @@ MAX_SAMPLES_PER_UPDATE = tunnel.SAMPLES_PER_FRAGMENT * 200  # well under the cod
 PLAUSIBLE_SIGNAL_FACTOR = 100.0  # a peer's sample beyond this many times planner.max_signal is a lie
 READY_NAME = "SWREADY"  # NAMED_VALUE_INT on the swarm link: this vehicle is at its layer (the start barrier)
 READY_PERIOD_MS = 200  # autopilot ms between READY announcements while waiting
+TURN_NAME = "SWTURN"  # NAMED_VALUE_INT on the swarm link: at my waypoint for the decision due at `value` ms (nominal)
 DECIDING_PHASES = frozenset({sm.Phase.FIRST_DECISION, sm.Phase.PLANNING})  # "inside a decision" (DECIDING = 1)
 DECIDING, DONE = 1, 0  # protocol.decision's values
 
@@ -124,6 +125,13 @@ class SwarmNamedInt:
 
 
 @dataclass(frozen=True)
+class TurnHoldDue:
+    """A ``TurnHoldTimer`` ran out (wall): stop holding the clock for the peers ahead."""
+
+    serial: int
+
+
+@dataclass(frozen=True)
 class TunnelReceived:
     event: Any  # a protocol.tunnel receiver event
 
@@ -226,6 +234,22 @@ class Broadcast:
 
 
 DECISION_DONE = "decision_done"
+
+
+@dataclass(frozen=True)
+class SendTurn:
+    """Tell the swarm we are at our waypoint for the decision due at ``decision_ms`` (nominal clock):
+    NAMED_VALUE_INT ``TURN_NAME`` on the swarm link (agent/core_sequence.py)."""
+
+    decision_ms: int
+
+
+@dataclass(frozen=True)
+class TurnHoldTimer:
+    """Feed ``TurnHoldDue(serial)`` after ``wall_s`` of wall time (the longest a wait holds the clock)."""
+
+    serial: int
+    wall_s: float
 
 
 @dataclass(frozen=True)

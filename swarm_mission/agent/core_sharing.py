@@ -50,6 +50,7 @@ class SharingRules:
         event = e.event
         now = self.tracker.mission_time()
         if isinstance(event, tunnel.BatchComplete):
+            self._peer_batch_complete(event.sender, event.batch)  # a peer ahead's samples are all in
             return
         self.peers_ready.add(event.sender)  # a peer that talks on the tunnel is past its start
         self.peers.heard(event.sender, now)
@@ -65,6 +66,7 @@ class SharingRules:
             plan = event.as_peer_plan()
             if self.peers.update_plan(plan, now):
                 self._journal("peer_plan", plan, now)
+                self._peer_plan_in(event.sender, event.batch, event.next_decision_ms)  # the sequence
         elif isinstance(event, tunnel.FoundReceived):
             self.peers.mark_found(event.sender, event.position, now)
             if not self.summary.found:
@@ -80,7 +82,7 @@ class SharingRules:
         self.batch = tunnel.next_batch_id(batch)
         return batch
 
-    def _broadcast_own(self, leg_start, waypoint, plan_record: dict | None = None) -> None:
+    def _broadcast_own(self, leg_start, waypoint, plan_record: dict | None = None, next_ms: int | None = None) -> None:
         """Our unsent samples (in chunks the codec can carry), the first chunk with the plan."""
         samples = self.obs.take_unsent()
         t = self.tracker.mission_time()
@@ -94,7 +96,8 @@ class SharingRules:
             if chunk or with_plan:
                 self._out.append(Broadcast(PeerUpdate(self.sysid, batch, t, tuple(chunk),
                                                       leg_start if with_plan else None,
-                                                      waypoint if with_plan else None)))
+                                                      waypoint if with_plan else None,
+                                                      next_ms if with_plan else None)))
             first = False
 
     def _broadcast_final(self) -> None:

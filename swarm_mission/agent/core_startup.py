@@ -6,7 +6,7 @@ start barrier that lets the swarm leave together."""
 from __future__ import annotations
 
 from swarm_mission.agent import state_machine as sm
-from swarm_mission.agent.core_events import (READY_NAME, READY_PERIOD_MS, WATCHDOG_MIN_WALL_S, ArmRefused,
+from swarm_mission.agent.core_events import (READY_NAME, READY_PERIOD_MS, TURN_NAME, WATCHDOG_MIN_WALL_S, ArmRefused,
                                              ArmRetryDue, AutopilotHeartbeat, AutopilotNotReady, Command,
                                              ConnectAborted, Connected, LandedState, LinkSilence, RetryArm,
                                              SendReady, StatusText, SwarmNamedInt)
@@ -166,5 +166,7 @@ class StartUpRules:
         return False
 
     def _on_swarm_named_int(self, e: SwarmNamedInt) -> None:
+        if e.name == TURN_NAME:
+            return self._on_turn_announced(e.sender, e.value)  # the decision sequence (core_sequence)
         if e.name == READY_NAME and e.value >= 1:
             self.peers_ready.add(e.sender)

@@ -47,6 +47,7 @@ class TransitRules:
             outcome = self.progress.update(self.tracker.position(), now_ms)
             if outcome == "arrived":
                 self._leg_flown()
+                self.arrived_on_schedule = True  # the next decision is on the nominal clock (core_sequence)
                 self._step(sm.ArrivedAtWaypoint())
             elif outcome == "resend":
                 self.summary.waypoint_resends += 1
@@ -57,6 +58,7 @@ class TransitRules:
                 self._step(sm.ClockAdvanced(t))  # T_max is the table's rule
             for vehicle in self.peers.expire(t):
                 self._note(f"peer {vehicle} silent for {self.peers.timeout_s:g} s: its plan no longer counts")
+            self._sequence_tick(t)
 
     # ===================================================================== planning
 
@@ -69,6 +71,7 @@ class TransitRules:
         self.summary.escapes += int(getattr(plan, "escaped", False))  # planner.optimizer = "algorithm1-escape"
         self.warm_start = plan.hyper
         self.last_plan = plan
+        self.plan_position = e.inputs.position  # the planned leg's start: the schedule's duration (core_sequence)
         self.last_plan_peers = sorted(p.vehicle for p in e.inputs.peer_plans)
         self._step(sm.PlanReady(plan.waypoint, e.request_id))
 
@@ -96,9 +99,11 @@ class TransitRules:
         t = self.tracker.mission_time()
         number = self.decisions
         self.decisions += 1
+        next_ms = self._schedule_next(fenced.point)  # our next decision on the nominal clock (mission.schedule)
         self._broadcast_own(leg_start, fenced.point, plan_record=dict(n=number, wp=list(fenced.point),
                                                                       ls=list(leg_start), t=t,
-                                                                      peers=list(self.last_plan_peers)))
+                                                                      peers=list(self.last_plan_peers)),
+                            next_ms=next_ms)
         self._journal("sync")
         leg = make_leg(leg_start, fenced.point, t, self.config.mission.speed)
         self._observe("on_plan", self.sysid, t, leg_start, self.last_plan, leg)

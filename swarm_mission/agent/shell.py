@@ -288,6 +288,11 @@ class MissionAgent:
                 self._outbox.put_nowait(action.message)
             elif kind is ac.Plan:
                 self._plans.put_nowait(action)
+            elif kind is ac.SendTurn:
+                self.swarm.link.send(self.swarm.link.mav.named_value_int_encode(
+                    self.core.raw_clock_ms or 0, ac.TURN_NAME.encode(), int(action.decision_ms)))
+            elif kind is ac.TurnHoldTimer:
+                self._spawn(self._after_wall(action.wall_s, ac.TurnHoldDue(action.serial)), "turn-hold")
             elif kind is ac.Finished:  # ends the tunnel and planner tasks, and wakes the driver
                 for queue in (self._outbox, self._plans, self._events):
                     queue.put_nowait(None)
@@ -303,6 +308,10 @@ class MissionAgent:
         task = self._tg.create_task(coro, name=f"agent{self.sysid}-{name}")
         self._children.add(task)
         task.add_done_callback(self._children.discard)
+
+    async def _after_wall(self, wall_s: float, event) -> None:
+        await asyncio.sleep(wall_s)
+        self._post(event)
 
     def _post_noted(self, text: str, event) -> None:
         self._carry_out(self.core.note(text))

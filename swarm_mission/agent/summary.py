@@ -64,6 +64,7 @@ class AgentSummary:
     transitions: int = 0
     stream_request: str = ""  # "interval" (SET_MESSAGE_INTERVAL) or "data_stream" (the fallback)
     planning: dict = field(default_factory=dict)
+    sequence: dict = field(default_factory=dict)  # the decision sequence's waits (agent/core_sequence.py)
     commands: dict = field(default_factory=dict)
     tunnel: dict = field(default_factory=dict)
     autopilot_link: dict = field(default_factory=dict)

@@ -41,6 +41,10 @@ class AgentSection:
     announce_decisions: bool = True  # NAMED_VALUE_INT DECIDING 1/0 to the own autopilot around each decision
     # --- added for firmware-like autopilots (issue 14) ---
     arm_ready_timeout_s: float = 90.0  # autopilot s: a refused ARM is retried (back-off) this long before it fails
+    # --- decisions due at one instant go in a sequence, as in the paper's simulation (agent/core_sequence.py) ---
+    decide_in_sequence: bool = False  # wait for the peers whose next decision comes first (mission.schedule)
+    sequence_wait_s: float = 2.0  # mission s: the longest wait for the peers ahead (a plan lost, a peer dead)
+    sequence_hold_s: float = 0.5  # wall s: the longest a wait for peers ahead that have all arrived holds the clock
 
     def _check(self):
         if self.altitude_min_m >= self.altitude_max_m:
@@ -71,7 +75,7 @@ class AgentSection:
         if self.start_barrier_s < 0:
             yield "start_barrier_s", "must be >= 0"
         for name in ("connect_timeout_s", "position_rate_hz", "takeoff_timeout_s", "waypoint_resend_s",
-                     "arm_ready_timeout_s"):
+                     "arm_ready_timeout_s", "sequence_wait_s", "sequence_hold_s"):
             if not getattr(self, name) > 0:
                 yield name, "must be > 0"
         if not 1 <= self.compid <= 255:

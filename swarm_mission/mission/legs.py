@@ -58,10 +58,15 @@ class Leg:
         return min(max(t - self.t_start, 0.0) * self.speed, self.length)
 
 
+def leg_duration(start: Point, end: Point, speed: float, min_duration: float = 0.0) -> float:
+    """How long a leg lasts, in mission seconds: its flight at ``speed``, at least ``min_duration``."""
+    return max(math.hypot(end[0] - start[0], end[1] - start[1]) / speed, min_duration)
+
+
 def make_leg(start: Point, end: Point, t_start: float, speed: float, min_duration: float = 0.0) -> Leg:
     """A leg that lasts at least ``min_duration`` (a shorter flight ends with a hold at ``end``)."""
-    length = math.hypot(end[0] - start[0], end[1] - start[1])
-    return Leg(tuple(map(float, start)), tuple(map(float, end)), t_start, t_start + max(length / speed, min_duration), speed)
+    return Leg(tuple(map(float, start)), tuple(map(float, end)), t_start,
+               t_start + leg_duration(start, end, speed, min_duration), speed)
 
 
 def min_leg_duration(sensor_rate: float) -> float:

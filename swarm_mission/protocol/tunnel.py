@@ -13,6 +13,7 @@ only its own samples; duplicates and reordering are expected on a broadcast radi
 from __future__ import annotations
 
 import binascii
+import dataclasses
 import math
 import struct
 from collections import OrderedDict
@@ -28,7 +29,7 @@ from swarm_mission.types import Observation, PeerPlan, Point
 Box = tuple[tuple[float, float], tuple[float, float]]
 
 MAGIC = 0xB5
-VERSION = 1
+VERSION = 2  # 2: PLAN carries the sender's next decision on the nominal clock (mission.schedule)
 MAX_PAYLOAD = 128  # TUNNEL.payload is uint8_t[128]
 DEFAULT_PAYLOAD_TYPE = 33000
 RESERVED_PAYLOAD_TYPES = (32769, 32770)  # used by ArduPilot
@@ -40,6 +41,8 @@ _HEADER = struct.Struct("<BBBBHBBi")  # magic, version, kind, sender, batch, ind
 _OBS_BASE = struct.Struct("<iI")  # t_base_ms, seq_base
 _SAMPLE = struct.Struct("<HHfHB")  # qx, qy, value, dt_ms, dseq
 _POINT = struct.Struct("<HH")
+_NEXT_DECISION = struct.Struct("<I")  # PLAN: the next decision's nominal instant, ms (mission.schedule)
+NO_NEXT_DECISION = 0xFFFFFFFF  # PLAN: the sender keeps no schedule
 _CRC = struct.Struct("<H")
 OBS_OVERHEAD = _HEADER.size + _OBS_BASE.size + _CRC.size  # 22
 SAMPLES_PER_FRAGMENT = (MAX_PAYLOAD - OBS_OVERHEAD) // _SAMPLE.size  # 9
@@ -98,6 +101,7 @@ class PlanReceived:
     stamp: float
     leg_start: Point
     waypoint: Point
+    next_decision_ms: int | None = None  # the sender's next decision on the nominal clock (mission.schedule)
 
     def as_peer_plan(self) -> PeerPlan:
         return PeerPlan(vehicle=self.sender, leg_start=self.leg_start, waypoint=self.waypoint, t_planned=self.stamp)
@@ -136,6 +140,7 @@ class Fragment:
     stamp_ms: int
     observations: tuple[Observation, ...] = ()
     points: tuple[Point, ...] = ()  # PLAN: (leg_start, waypoint); FOUND: (position,)
+    next_decision_ms: int | None = None  # PLAN: the sender's next decision (mission.schedule), if it keeps one
 
 
 @dataclass(frozen=True)
@@ -241,7 +246,7 @@ def representable(update: PeerUpdate, arena: Box) -> PeerUpdate:
     kept = tuple(o for o in update.observations
                  if math.isfinite(o.value) and abs(o.value) <= _FLOAT32_MAX
                  and math.isfinite(o.x) and math.isfinite(o.y) and quant.contains(o.x, o.y))
-    return PeerUpdate(update.sender, update.batch, update.stamp, kept, update.leg_start, update.waypoint)
+    return dataclasses.replace(update, observations=kept)
 
 
 _FLOAT32_MAX = struct.unpack("<f", b"\xff\xff\x7f\x7f")[0]
@@ -271,7 +276,8 @@ def encode_update(update: TunnelMessage, arena: Box, payload_type: int = DEFAULT
         if (update.leg_start is None) != (update.waypoint is None):
             raise ValueError("leg_start and waypoint go together: give both or neither")
         if update.waypoint is not None:
-            bodies.append((Kind.PLAN, _POINT.pack(*quant.encode(*update.leg_start)) + _POINT.pack(*quant.encode(*update.waypoint))))
+            bodies.append((Kind.PLAN, _POINT.pack(*quant.encode(*update.leg_start)) + _POINT.pack(*quant.encode(*update.waypoint))
+                           + _NEXT_DECISION.pack(_next_decision_field(update.next_decision_ms))))
         bodies.extend((Kind.OBSERVATIONS, body) for body in _observation_bodies(update, quant))
     if not bodies:
         raise ValueError("nothing to send: no plan and no observations")
@@ -284,6 +290,14 @@ def encode_update(update: TunnelMessage, arena: Box, payload_type: int = DEFAULT
         frame = _HEADER.pack(MAGIC, VERSION, kind, update.sender, update.batch, index, count, stamp_ms) + body
         frames.append(frame + _CRC.pack(binascii.crc_hqx(frame, seed)))
     return frames
+
+
+def _next_decision_field(next_ms: int | None) -> int:
+    if next_ms is None:
+        return NO_NEXT_DECISION
+    if not 0 <= next_ms < NO_NEXT_DECISION:
+        raise ValueError(f"next decision at {next_ms} ms is outside uint32 (less the 'none' value)")
+    return int(next_ms)
 
 
 def _observation_bodies(update: PeerUpdate, quant: Quantizer) -> Iterable[bytes]:
@@ -364,10 +378,15 @@ def decode_fragment(payload: bytes | bytearray | memoryview | Sequence[int], are
         observations = _unpack_observations(body, sender, quant)
         return Fragment(kind, sender, batch, index, count, stamp_ms, observations=observations)
     expected = 2 if kind is Kind.PLAN else 1
-    if len(body) != expected * _POINT.size:
-        raise TunnelDecodeError(f"{kind.name} body of {len(body)} bytes, expected {expected * _POINT.size}")
+    size = expected * _POINT.size + (_NEXT_DECISION.size if kind is Kind.PLAN else 0)
+    if len(body) != size:
+        raise TunnelDecodeError(f"{kind.name} body of {len(body)} bytes, expected {size}")
     points = tuple(quant.decode(*_POINT.unpack_from(body, i * _POINT.size)) for i in range(expected))
-    return Fragment(kind, sender, batch, index, count, stamp_ms, points=points)
+    next_ms = None
+    if kind is Kind.PLAN:
+        (raw,) = _NEXT_DECISION.unpack_from(body, expected * _POINT.size)
+        next_ms = None if raw == NO_NEXT_DECISION else raw
+    return Fragment(kind, sender, batch, index, count, stamp_ms, points=points, next_decision_ms=next_ms)
 
 
 def _unpack_observations(body: bytes, sender: int, quant: Quantizer) -> tuple[Observation, ...]:
@@ -466,7 +485,8 @@ class TunnelReceiver:
         elif frag.kind is Kind.PLAN:
             # every new plan is delivered: which one counts (the newest by its sender's stamp) is the
             # peer table's rule (mission.peers), the one both ways to fly share
-            events.append(PlanReceived(frag.sender, frag.batch, stamp, frag.points[0], frag.points[1]))
+            events.append(PlanReceived(frag.sender, frag.batch, stamp, frag.points[0], frag.points[1],
+                                       frag.next_decision_ms))
         else:
             events.append(FoundReceived(frag.sender, frag.batch, stamp, frag.points[0]))
         if record.seen == (1 << record.count) - 1:

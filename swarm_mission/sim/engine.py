@@ -13,9 +13,16 @@ One mission, as the event loop sees it (times in mission seconds, all events on 
 * FOUND(r, t): scheduled when a leg is planned if the leg enters the source's ε-disk: the exact
   first time along the segment (``mission.detection.detection_time``), not only at waypoints.
 * END(T_max).
+* WAKE(r, t): with ``agent.decide_in_sequence``, a robot whose peers ahead in the schedule
+  (``mission.schedule.peers_ahead``) had not planned yet when it arrived waits at its waypoint —
+  as the agents do (agent/core_sequence.py) — until their plans are delivered or
+  ``agent.sequence_wait_s`` has passed, then decides (this event). With the default radio it never
+  waits: a plan is delivered inside its sender's ARRIVE, which comes first at a tie.
 
 Ties at one instant go FOUND, END, DELIVER, ARRIVE, then by robot index (a touch at exactly
-T_max counts as found; nobody plans at T_max). Randomness comes only
+T_max counts as found; nobody plans at T_max). The ARRIVEs are the decision schedule of
+``mission.schedule`` — each at the leg's ``legs.leg_duration`` after the last, ties by robot index
+(= sysid) — which agents follow with ``agent.decide_in_sequence``. Randomness comes only
 from generators spawned from ``SeedSequence(mission.seed)`` (per-robot planner and sensor
 streams, one radio stream), and wall time only from the ``clock`` handed to the planner, so a
 seed fixes the mission (planning-time figures aside).
@@ -41,6 +48,7 @@ from swarm_mission.mission.starts import robot_starts
 from swarm_mission.mission.messages import PeerUpdate
 from swarm_mission.mission.observations import ObservationSet
 from swarm_mission.mission.peers import PeerTable
+from swarm_mission.mission.schedule import next_decision_ms, peers_ahead, turn
 from swarm_mission.mission.sensing import sensor_readings
 from swarm_mission.observe.base import MissionObserver, NullObserver
 from swarm_mission.planning.params import params_from_config
@@ -50,7 +58,7 @@ from .exhaustive import LawnmowerPlanner
 from .metrics import mapping_error, median, percentile, relative_completion_time
 from .result import MissionResult, RobotSummary
 
-FOUND, END, DELIVER, ARRIVE = 0, 1, 2, 3  # tie order at one instant
+FOUND, END, DELIVER, ARRIVE, WAKE = 0, 1, 2, 3, 4  # tie order at one instant
 MAPPING_MODES = ("swarm", "finder", "none")
 TIME_DECIMALS = 9
 GRID_SIZE = 100  # δ over a 100 × 100 grid of cell centres (10,000 points)
@@ -82,6 +90,11 @@ class RobotState:
     distance_done: float = 0.0  # over completed legs
     parked: bool = False
     path: list = field(default_factory=list)
+    decision_ms: int = 0  # the next decision's nominal instant (mission.schedule)
+    peer_next_ms: dict = field(default_factory=dict)  # peer -> its next decision's nominal instant, as heard
+    waiting: set | None = None  # agent.decide_in_sequence: the peers ahead it waits for at its waypoint
+    wait_serial: int = 0
+    waits: int = 0
 
 
 def simulate(
@@ -143,6 +156,7 @@ class MissionRun:
         self.fit_model = fit_model
         self.radio_rng = streams.radio_stream(self.seed)
         self.fence_margin = config.agent.geofence_margin_m
+        self.sequencing = config.agent.decide_in_sequence and self.n > 1 and not self.exhaustive
         self.robots = [
             RobotState(i + 1, Leg(starts[i], starts[i], 0.0, 0.0, self.speed), streams.planner_stream(self.seed, i + 1),
                        streams.sensor_stream(self.seed, i + 1), ObservationSet(i + 1),
@@ -184,14 +198,36 @@ class MissionRun:
                 self.deliver(payload, self.robots[index - 1], t)
             elif kind == ARRIVE:
                 self.arrive(self.robots[index - 1], t)
+            elif kind == WAKE:
+                self.wake(self.robots[index - 1], t, payload)
         # Every robot parked (the lawnmower paths are done) without finding the source.
         return self.finish(max(r.leg.t_end for r in self.robots), finder=None)
 
     def arrive(self, robot: RobotState, t: float) -> None:
         self.take_samples(robot, t)
         robot.distance_done += robot.leg.length
+        robot.path.append((t, *robot.leg.end))
+        if self.sequencing and robot.decisions > 0:
+            live = {p: ms for p, ms in robot.peer_next_ms.items() if robot.peers.is_alive(p, t)}
+            ahead = peers_ahead(robot.decision_ms, robot.index, live, self.config.mission.horizon)
+            if ahead:  # hold at the waypoint for their plans (agent/core_sequence.py)
+                robot.waiting = ahead
+                robot.waits += 1
+                robot.wait_serial += 1
+                self.push(t + self.config.agent.sequence_wait_s, WAKE, robot.index, robot.wait_serial)
+                return
+        self.decide(robot, t)
+
+    def wake(self, robot: RobotState, t: float, serial: int) -> None:
+        """The wait at the waypoint is over (the peers ahead planned, or sequence_wait_s passed)."""
+        if robot.waiting is None or serial != robot.wait_serial:
+            return
+        robot.waiting = None
+        self.take_samples(robot, t)  # the samples of the hold at the waypoint
+        self.decide(robot, t)
+
+    def decide(self, robot: RobotState, t: float) -> None:
         position = robot.leg.end
-        robot.path.append((t, *position))
         inputs = decision_inputs(position, robot.knowledge, robot.peers, t, fan_position=robot.index, n_robots=self.n,
                                  first=robot.decisions == 0, decisions_made=robot.decisions, warm_start=robot.hyper)
         X, y = inputs.X, inputs.y
@@ -203,7 +239,7 @@ class MissionRun:
         if plan is None:  # the robot has nothing more to do (end of a lawnmower path)
             robot.parked = True
             robot.leg = make_leg(position, position, t, self.speed)
-            self.broadcast(robot, t, position, position)
+            self.broadcast(robot, t, position, position, None)
             return
         if not self.exhaustive and not plan.first_decision:
             timings = plan.timings_ms or {}
@@ -213,8 +249,10 @@ class MissionRun:
                 self.samples_seen.append(int(plan.samples_seen or len(y)))
         robot.hyper = plan.hyper
         waypoint = fence_waypoint(plan.waypoint, self.world.arena, self.fence_margin)
-        robot.leg = make_leg(position, waypoint, t, self.speed, min_duration=min_leg_duration(self.config.mission.sensor_rate))
-        self.broadcast(robot, t, position, waypoint)
+        rate = self.config.mission.sensor_rate
+        robot.leg = make_leg(position, waypoint, t, self.speed, min_duration=min_leg_duration(rate))
+        robot.decision_ms = next_decision_ms(robot.decision_ms, position, waypoint, self.speed, rate)
+        self.broadcast(robot, t, position, waypoint, robot.decision_ms)
         self.observer.on_plan(robot.index, t, position, plan, robot.leg)
         on_model = getattr(self.observer, "on_model", None)  # optional: observers that draw the robot's GP
         if on_model is not None and not plan.first_decision and getattr(plan, "hyper", None) is not None:
@@ -249,8 +287,8 @@ class MissionRun:
 
     # --- the radio ------------------------------------------------------------------------------
 
-    def broadcast(self, sender: RobotState, t: float, leg_start: Point, waypoint: Point) -> None:
-        message = PeerUpdate(sender.index, sender.decisions, t, tuple(sender.unshared), leg_start, waypoint)
+    def broadcast(self, sender: RobotState, t: float, leg_start: Point, waypoint: Point, next_ms: int | None) -> None:
+        message = PeerUpdate(sender.index, sender.decisions, t, tuple(sender.unshared), leg_start, waypoint, next_ms)
         sender.unshared = []
         radio = self.config.radio
         here = sender.leg.position_at(t)
@@ -276,8 +314,17 @@ class MissionRun:
         X, y = message.arrays
         if len(y):
             peer.knowledge.extend(X, y)
-        peer.peers.update_plan(message.plan, t)  # the newest plan by its own stamp; heard now
+        kept = peer.peers.update_plan(message.plan, t)  # the newest plan by its own stamp; heard now
         self.observer.on_message(message, peer.index, t, "delivered")
+        if kept and message.next_decision_ms is not None:
+            sender = message.sender
+            peer.peer_next_ms[sender] = message.next_decision_ms
+            if peer.waiting is not None and sender in peer.waiting and \
+                    turn(message.next_decision_ms, sender) > turn(peer.decision_ms, peer.index):
+                peer.waiting.discard(sender)
+                if not peer.waiting:  # its turn: decide now, after this event (a WAKE at this instant)
+                    peer.wait_serial += 1
+                    self.push(t, WAKE, peer.index, peer.wait_serial)
 
     # --- the end --------------------------------------------------------------------------------
 

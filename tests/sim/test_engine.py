@@ -7,7 +7,11 @@ from sitl_stub.world import SignalField
 from swarm_mission.observe.base import RecordingObserver
 from swarm_mission.sim.engine import simulate
 
+from pathlib import Path
+
 from simhelpers import ExactModel, field_rms, random_walk, toward
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def summary(result):
@@ -155,3 +159,53 @@ def test_escaped_decisions_are_counted_per_robot_and_per_mission(case1):
     assert per_robot == [sum(1 for k in range(r.decisions) if k % 3 == 2) for r in result.per_robot]
     assert result.escapes == sum(per_robot) > 0
     assert result.summary()["escapes"] == result.escapes and f"escapes={result.escapes}" in result.one_line()
+
+
+# --- agent.decide_in_sequence: the agents' waits, in the fast simulator (mission.schedule) -----
+
+
+def test_the_sequence_changes_nothing_with_the_default_radio(case1):
+    """A plan is delivered inside its sender's ARRIVE, which comes first at a tie: nobody waits."""
+    for seed in (0, 3):
+        sets = (f"mission.seed={seed}", "mission.t_max=20.0")
+        plain = simulate(case1(*sets), planner=random_walk, mapping="none")
+        sequenced = simulate(case1(*sets, "agent.decide_in_sequence=true"), planner=random_walk, mapping="none")
+        assert summary(sequenced) == summary(plain)
+
+
+def test_the_sequence_restores_the_tie_order_under_radio_latency():
+    """configs/case2-drone.toml, 3 robots, the global search: nearly every decision is a tie. With a
+    1 ms latency ties decide concurrently (docs/algorithm.md, choice 11: τ 3.386 against 0.548); with
+    the sequence each robot waits for the lower sysids' plans and the mission is the default radio's."""
+    from swarm_mission.config import load_config
+    from threadpoolctl import threadpool_limits
+
+    def tau(*sets):
+        cfg = load_config(ROOT / "configs" / "case2-drone.toml",
+                          ["mission.robots=3", "mission.seed=0", "planner.optimizer=global", *sets])
+        with threadpool_limits(1):
+            return simulate(cfg, mapping="none").tau
+
+    paper = tau()
+    assert abs(tau("radio.latency_s=0.001") - paper) > 1.0
+    assert tau("radio.latency_s=0.001", "agent.decide_in_sequence=true") == pytest.approx(paper, abs=0.005)
+
+
+def test_a_lost_plan_holds_the_robot_for_sequence_wait_s(case1):
+    from swarm_mission.sim.engine import MissionRun
+
+    cfg = case1("mission.robots=3", "mission.t_max=30.0", "radio.loss=0.5", "agent.decide_in_sequence=true",
+                "agent.sequence_wait_s=1.5")
+    observer = RecordingObserver()
+    run = MissionRun(cfg, planner=random_walk, observer=observer, clock=None, fit_model=None, mapping="none",
+                     mapping_robots=None, max_events=100_000)
+    result = run.run()
+    assert sum(r.waits for r in run.robots) >= 3
+    delays = []  # from each arrival to the decision taken there
+    for r in result.per_robot:
+        arrivals = [t for t, *_ in r.path[:-1]]
+        decided = [t for robot, t, *_ in observer.of("plan") if robot == r.robot]
+        delays += [d - a for a, d in zip(arrivals, decided)]
+    assert all(-1e-9 <= d <= 1.5 + 1e-9 for d in delays)
+    assert any(d == pytest.approx(1.5) for d in delays)  # a lost plan: the whole sequence_wait_s
+    assert any(0 < d < 1.5 for d in delays)  # released by a peer's plan before the time was up
