@@ -1,4 +1,5 @@
-"""``swarm-mission experiment {table1,scaling}``: the paper's experiments as mission sweeps."""
+"""``swarm-mission experiment {table1,scaling,perturb}``: the paper's experiments as mission sweeps, and
+how stable one seed's τ is (perturb)."""
 
 from __future__ import annotations
 
@@ -99,6 +100,51 @@ def register(subparsers) -> None:
                          help="seeds for some sizes instead of --seeds (e.g. 100=2)")
     scaling.set_defaults(func=run_scaling)
 
+    perturb = which.add_parser("perturb", help="how far each seed's tau moves when the starts move by sigma",
+                               description="Fly each seed again with every start moved by N(0, sigma^2) per axis "
+                                           "(the fast simulator): the floor under a per-seed comparison of two ways "
+                                           "to fly (docs/performance.md, 'case2-drone, 3 vehicles').")
+    perturb.add_argument("config", help="mission TOML")
+    perturb.add_argument("--seeds", type=_seed_list, default=[0, 1, 2], metavar="LIST", help="e.g. 0-2 (default 0-2)")
+    perturb.add_argument("--robots", type=int, default=None, metavar="N", help="swarm size (default mission.robots)")
+    perturb.add_argument("--sigmas", type=_floats, default=[0.01, 0.3, 1.0], metavar="LIST",
+                         help="start moves' standard deviation per axis, m (default 0.01,0.3,1)")
+    perturb.add_argument("--draws", type=_draws, default=6, help="missions per seed and sigma, the first unmoved (default 6)")
+    perturb.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                         help="override a config key in every mission (repeatable)")
+    perturb.add_argument("--json", metavar="PATH", help="also write the report here")
+    perturb.add_argument("--quiet", action="store_true", help="no line per mission")
+    perturb.set_defaults(func=run_perturb)
+
+
+def _seed_list(text: str) -> list[int]:
+    from swarm_mission.bench.consistency_bench import parse_seeds  # the bench's "0-4" / "0,2,5"
+
+    try:
+        return parse_seeds(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _draws(text: str) -> int:
+    try:
+        draws = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if draws < 2:
+        raise argparse.ArgumentTypeError("must be >= 2 (draw 0 is the unmoved mission)")
+    return draws
+
+
+def _floats(text: str) -> list[float]:
+    try:
+        values = [float(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+    if not values or min(values) < 0:
+        raise argparse.ArgumentTypeError("values must be numbers >= 0")
+    return values
+
 
 def _command_line() -> str:
     return "swarm-mission " + " ".join(shlex.quote(a) for a in sys.argv[1:])
@@ -139,4 +185,24 @@ def run_scaling(args) -> int:
                 seeds_at=args.seeds_at, **_provenance())
     print((Path(args.out) / "scaling.md").read_text())
     print(f"wrote {args.out}/scaling.csv, scaling.md, scaling.json{'' if args.no_plots else ', scaling_*.png'}")
+    return 0
+
+
+def run_perturb(args) -> int:
+    import json
+
+    from threadpoolctl import threadpool_limits
+
+    from swarm_mission.config import load_config
+    from swarm_mission.sim.sensitivity import markdown, perturbation_rows
+
+    robots = args.robots or load_config(args.config, args.overrides).mission.robots
+    with threadpool_limits(1):  # as every swarm-mission process: the literal optimizer is rounding-sensitive
+        report = perturbation_rows(args.config, args.seeds, robots, args.sigmas, args.draws, args.overrides,
+                                   progress=None if args.quiet else print)
+    report.update(command=_command_line(), **_provenance())
+    print(markdown(report))
+    if args.json:
+        Path(args.json).write_text(json.dumps(report, indent=1) + "\n")
+        print(f"wrote {args.json}")
     return 0
