@@ -238,7 +238,7 @@ DECISION_DONE = "decision_done"
 
 @dataclass(frozen=True)
 class SendTurn:
-    """Tell the swarm we are at our waypoint for the decision due at ``decision_ms`` (nominal clock):
+    """Tell the swarm we are at our waypoint for the decision due at ``decision_ms`` (nominal clock, ms):
     NAMED_VALUE_INT ``TURN_NAME`` on the swarm link (agent/core_sequence.py)."""
 
     decision_ms: int

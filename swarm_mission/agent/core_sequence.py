@@ -6,7 +6,7 @@ simulator is (docs/algorithm.md, choice 11; docs/agent.md, "Deciding in a sequen
 The order is the fast simulator's schedule (``mission.schedule``): every decision has a nominal
 instant — 0 for the first, then the planned leg's duration after the one before — and decisions go
 by (nominal instant, sysid). Each plan broadcast carries the sender's next nominal instant
-(``PeerUpdate.next_decision_ms``), so an agent that arrives at its waypoint knows which peers
+(``PeerUpdate.next_decision_s``), so an agent that arrives at its waypoint knows which peers
 decide before it: those whose next decision comes first in that order. It waits for each of them
 until that peer's new plan has come in together with the rest of its batch (the samples of its
 last leg: ``tunnel.BatchComplete``, or ``BATCH_GRACE_S`` after the plan fragment when a fragment
@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 from swarm_mission.agent.core_events import DECIDING_PHASES, Plan, SendTurn, TurnHoldDue, TurnHoldTimer
 from swarm_mission.agent import state_machine as sm
-from swarm_mission.mission.schedule import next_decision_ms, peers_ahead, turn
+from swarm_mission.mission.schedule import next_decision_time, peers_ahead, turn, turn_stamp_ms
 
 BATCH_GRACE_S = 0.25  # mission s a peer's batch may take to complete after its plan fragment (one burst)
 
@@ -74,16 +74,16 @@ class SequenceCounts:
 
 
 class SequenceRules:
-    """``AgentCore``'s sequence handlers (state: ``decision_ms``, ``next_ms``, ``peer_next_ms``, ``turn``)."""
+    """``AgentCore``'s sequence handlers (state: ``decision_s``, ``next_s``, ``peer_next_s``, ``turn``)."""
 
     def _init_sequence(self) -> None:
         self.sequencing = self.agent_cfg.decide_in_sequence and self.config.mission.robots > 1
-        self.decision_ms: int | None = None  # the open decision's nominal instant (None: no decision open)
-        self.next_ms: int | None = None  # our next decision's nominal instant, from our last plan
+        self.decision_s: float | None = None  # the open decision's nominal instant (None: no decision open)
+        self.next_s: float | None = None  # our next decision's nominal instant, from our last plan
         self.arrived_on_schedule = False  # the open decision ends a leg (it is on the nominal clock)
         self.plan_position = None  # where the last plan was made: its leg's planned start
-        self.peer_next_ms: dict[int, int] = {}  # peer sysid -> its next decision's nominal instant
-        self.peer_arrived_ms: dict[int, int] = {}  # peer sysid -> the decision it last said it arrived for (SWTURN)
+        self.peer_next_s: dict[int, float] = {}  # peer sysid -> its next decision's nominal instant
+        self.peer_arrived_ms: dict[int, int] = {}  # peer sysid -> the decision it last said it arrived for (SWTURN, ms)
         self.turn: TurnWait | None = None
         self.turn_hold_serial = 0
         self.sequence = SequenceCounts(enabled=self.sequencing)
@@ -92,18 +92,18 @@ class SequenceRules:
 
     def _begin_plan(self, request_id: int, first: bool) -> None:
         """The state machine's StartPlanning: plan now, or once the peers ahead have planned."""
-        new = self.decision_ms is None  # else a retry of a failed plan: it keeps its instant
+        new = self.decision_s is None  # else a retry of a failed plan: it keeps its instant
         if new:
-            self.decision_ms = self._nominal_instant(first)
+            self.decision_s = self._nominal_instant(first)
         plan = Plan(request_id, first)
         if not self.sequencing or first:  # the first decision is the fan: it reads no peer's plan
             return self._out.append(plan)
         if new:
-            self._out.append(SendTurn(self.decision_ms))  # at our waypoint: peers waiting for us may hold
+            self._out.append(SendTurn(turn_stamp_ms(self.decision_s)))  # at our waypoint: peers waiting may hold
         now = self.tracker.mission_time()
-        live = {p: ms for p, ms in self.peer_next_ms.items()
+        live = {p: due for p, due in self.peer_next_s.items()
                 if self.peers.is_alive(p, now) and self.peers.peers[p].found is None}
-        ahead = peers_ahead(self.decision_ms, self.sysid, live, self.config.mission.horizon)
+        ahead = peers_ahead(self.decision_s, self.sysid, live, self.config.mission.horizon)
         if not ahead:
             return self._out.append(plan)
         self.turn = TurnWait(request_id, now, now + self.agent_cfg.sequence_wait_s, set(ahead))
@@ -112,25 +112,25 @@ class SequenceRules:
             self.sequence.waited_for[peer] = self.sequence.waited_for.get(peer, 0) + 1
         self._update_hold()
 
-    def _nominal_instant(self, first: bool) -> int:
+    def _nominal_instant(self, first: bool) -> float:
         if first:
-            return 0  # the mission start: every first decision is at nominal 0
-        if self.arrived_on_schedule and self.next_ms is not None:
+            return 0.0  # the mission start: every first decision is at nominal 0
+        if self.arrived_on_schedule and self.next_s is not None:
             self.arrived_on_schedule = False
             self.sequence.decisions_on_schedule += 1
-            return self.next_ms
+            return self.next_s
         self.sequence.decisions_off_schedule += 1
-        return int(round(1000.0 * self.tracker.mission_time()))
+        return self.tracker.mission_time()
 
-    def _schedule_next(self, waypoint) -> int | None:
+    def _schedule_next(self, waypoint) -> float | None:
         """At our waypoint's send: the decision is over; the next one's nominal instant (broadcast)."""
-        decision_ms, self.decision_ms = self.decision_ms, None
-        if decision_ms is None or self.plan_position is None:
-            self.next_ms = None
+        decision_s, self.decision_s = self.decision_s, None
+        if decision_s is None or self.plan_position is None:
+            self.next_s = None
             return None
         m = self.config.mission
-        self.next_ms = next_decision_ms(decision_ms, self.plan_position, waypoint, m.speed, m.sensor_rate)
-        return self.next_ms
+        self.next_s = next_decision_time(decision_s, self.plan_position, waypoint, m.speed, m.sensor_rate)
+        return self.next_s
 
     # ===================================================================== holding the clock
 
@@ -145,7 +145,8 @@ class SequenceRules:
         if t is None:
             return
         want = not t.hold_expired and all(
-            p in self.peer_next_ms and self.peer_arrived_ms.get(p) == self.peer_next_ms[p] for p in t.waiting)
+            p in self.peer_next_s and self.peer_arrived_ms.get(p) == turn_stamp_ms(self.peer_next_s[p])
+            for p in t.waiting)
         if want == t.holding:
             return
         t.holding = want
@@ -165,16 +166,16 @@ class SequenceRules:
 
     # ===================================================================== peers' plans, the clock
 
-    def _peer_plan_in(self, sender: int, batch: int, next_ms: int | None) -> None:
+    def _peer_plan_in(self, sender: int, batch: int, next_s: float | None) -> None:
         """A peer's newest plan (the peer table kept it): its next decision; our wait may be over."""
-        if next_ms is None:
-            self.peer_next_ms.pop(sender, None)
+        if next_s is None:
+            self.peer_next_s.pop(sender, None)
         else:
-            self.peer_next_ms[sender] = next_ms
+            self.peer_next_s[sender] = next_s
         t = self.turn
         if t is None or sender not in t.waiting:
             return
-        if next_ms is not None and turn(next_ms, sender) < turn(self.decision_ms, self.sysid):
+        if next_s is not None and turn(next_s, sender) < turn(self.decision_s, self.sysid):
             return  # a plan from before its turn (late, reordered): still ahead of us
         t.waiting.discard(sender)
         t.batches[sender] = (batch, self.tracker.mission_time() + BATCH_GRACE_S)
@@ -222,7 +223,7 @@ class SequenceRules:
                               or self.state.plan_request != t.request_id):
             self._end_turn_wait()
         if self.state.phase not in DECIDING_PHASES:  # the decision is over (sent, or cut short)
-            self.decision_ms = None
+            self.decision_s = None
 
     def _end_turn_wait(self) -> None:
         t, self.turn = self.turn, None

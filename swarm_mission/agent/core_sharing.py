@@ -66,7 +66,7 @@ class SharingRules:
             plan = event.as_peer_plan()
             if self.peers.update_plan(plan, now):
                 self._journal("peer_plan", plan, now)
-                self._peer_plan_in(event.sender, event.batch, event.next_decision_ms)  # the sequence
+                self._peer_plan_in(event.sender, event.batch, event.next_decision_s)  # the sequence
         elif isinstance(event, tunnel.FoundReceived):
             self.peers.mark_found(event.sender, event.position, now)
             if not self.summary.found:
@@ -82,7 +82,7 @@ class SharingRules:
         self.batch = tunnel.next_batch_id(batch)
         return batch
 
-    def _broadcast_own(self, leg_start, waypoint, plan_record: dict | None = None, next_ms: int | None = None) -> None:
+    def _broadcast_own(self, leg_start, waypoint, plan_record: dict | None = None, next_s: float | None = None) -> None:
         """Our unsent samples (in chunks the codec can carry), the first chunk with the plan."""
         samples = self.obs.take_unsent()
         t = self.tracker.mission_time()
@@ -97,7 +97,7 @@ class SharingRules:
                 self._out.append(Broadcast(PeerUpdate(self.sysid, batch, t, tuple(chunk),
                                                       leg_start if with_plan else None,
                                                       waypoint if with_plan else None,
-                                                      next_ms if with_plan else None)))
+                                                      next_s if with_plan else None)))
             first = False
 
     def _broadcast_final(self) -> None:

@@ -99,11 +99,11 @@ class TransitRules:
         t = self.tracker.mission_time()
         number = self.decisions
         self.decisions += 1
-        next_ms = self._schedule_next(fenced.point)  # our next decision on the nominal clock (mission.schedule)
+        next_s = self._schedule_next(fenced.point)  # our next decision on the nominal clock (mission.schedule)
         self._broadcast_own(leg_start, fenced.point, plan_record=dict(n=number, wp=list(fenced.point),
                                                                       ls=list(leg_start), t=t,
                                                                       peers=list(self.last_plan_peers)),
-                            next_ms=next_ms)
+                            next_s=next_s)
         self._journal("sync")
         leg = make_leg(leg_start, fenced.point, t, self.config.mission.speed)
         self._observe("on_plan", self.sysid, t, leg_start, self.last_plan, leg)

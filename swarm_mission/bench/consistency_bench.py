@@ -101,7 +101,10 @@ def summarize(rows: list[dict], fast: list[dict]) -> dict:
     return {"found": f"{len(found)}/{len(rows)}", "same_found_as_fast": same_found,
             "tau": [None if r.get("tau") is None else round(r["tau"], 4) for r in rows],
             "tau_median": median, "tau_median_minus_fast": delta,
-            "within_tolerance": bool(same_found and delta is not None and abs(delta) <= TAU_TOLERANCE),
+            # the same outcome per seed, and the medians within the tolerance where anything was found
+            # (neither found any: the missions agree, both ran to T_max)
+            "within_tolerance": bool(same_found and (abs(delta) <= TAU_TOLERANCE if delta is not None
+                                                     else median is None and fast_median is None)),
             "real_time_factor_median": _median(r.get("real_time_factor") for r in rows),
             "held_fraction_median": _median(r.get("held_fraction") for r in rows),
             "late_sim_s_mean_median": _median(r.get("late_sim_s_mean") for r in rows),

@@ -20,7 +20,7 @@ class PeerUpdate:
 
     ``observations`` must all be the sender's own (``vehicle == sender``). ``leg_start`` and
     ``waypoint`` go together (both or neither: a final broadcast carries samples only).
-    ``stamp`` is the sender's mission time in seconds. ``next_decision_ms``: when the sender
+    ``stamp`` is the sender's mission time in seconds. ``next_decision_s``: when the sender
     decides next on the nominal clock (``mission.schedule``; None: it keeps no schedule).
     """
 
@@ -30,7 +30,7 @@ class PeerUpdate:
     observations: tuple[Observation, ...] = ()
     leg_start: Point | None = None
     waypoint: Point | None = None
-    next_decision_ms: int | None = None
+    next_decision_s: float | None = None
 
     @property
     def plan(self) -> PeerPlan | None:

@@ -41,8 +41,7 @@ _HEADER = struct.Struct("<BBBBHBBi")  # magic, version, kind, sender, batch, ind
 _OBS_BASE = struct.Struct("<iI")  # t_base_ms, seq_base
 _SAMPLE = struct.Struct("<HHfHB")  # qx, qy, value, dt_ms, dseq
 _POINT = struct.Struct("<HH")
-_NEXT_DECISION = struct.Struct("<I")  # PLAN: the next decision's nominal instant, ms (mission.schedule)
-NO_NEXT_DECISION = 0xFFFFFFFF  # PLAN: the sender keeps no schedule
+_NEXT_DECISION = struct.Struct("<d")  # PLAN: the next decision's nominal instant, s (mission.schedule); NaN: none
 _CRC = struct.Struct("<H")
 OBS_OVERHEAD = _HEADER.size + _OBS_BASE.size + _CRC.size  # 22
 SAMPLES_PER_FRAGMENT = (MAX_PAYLOAD - OBS_OVERHEAD) // _SAMPLE.size  # 9
@@ -101,7 +100,7 @@ class PlanReceived:
     stamp: float
     leg_start: Point
     waypoint: Point
-    next_decision_ms: int | None = None  # the sender's next decision on the nominal clock (mission.schedule)
+    next_decision_s: float | None = None  # the sender's next decision on the nominal clock (mission.schedule)
 
     def as_peer_plan(self) -> PeerPlan:
         return PeerPlan(vehicle=self.sender, leg_start=self.leg_start, waypoint=self.waypoint, t_planned=self.stamp)
@@ -140,7 +139,7 @@ class Fragment:
     stamp_ms: int
     observations: tuple[Observation, ...] = ()
     points: tuple[Point, ...] = ()  # PLAN: (leg_start, waypoint); FOUND: (position,)
-    next_decision_ms: int | None = None  # PLAN: the sender's next decision (mission.schedule), if it keeps one
+    next_decision_s: float | None = None  # PLAN: the sender's next decision (mission.schedule), if it keeps one
 
 
 @dataclass(frozen=True)
@@ -277,7 +276,7 @@ def encode_update(update: TunnelMessage, arena: Box, payload_type: int = DEFAULT
             raise ValueError("leg_start and waypoint go together: give both or neither")
         if update.waypoint is not None:
             bodies.append((Kind.PLAN, _POINT.pack(*quant.encode(*update.leg_start)) + _POINT.pack(*quant.encode(*update.waypoint))
-                           + _NEXT_DECISION.pack(_next_decision_field(update.next_decision_ms))))
+                           + _NEXT_DECISION.pack(_next_decision_field(update.next_decision_s))))
         bodies.extend((Kind.OBSERVATIONS, body) for body in _observation_bodies(update, quant))
     if not bodies:
         raise ValueError("nothing to send: no plan and no observations")
@@ -292,12 +291,12 @@ def encode_update(update: TunnelMessage, arena: Box, payload_type: int = DEFAULT
     return frames
 
 
-def _next_decision_field(next_ms: int | None) -> int:
-    if next_ms is None:
-        return NO_NEXT_DECISION
-    if not 0 <= next_ms < NO_NEXT_DECISION:
-        raise ValueError(f"next decision at {next_ms} ms is outside uint32 (less the 'none' value)")
-    return int(next_ms)
+def _next_decision_field(next_s: float | None) -> float:
+    if next_s is None:
+        return math.nan
+    if not (math.isfinite(next_s) and next_s >= 0):
+        raise ValueError(f"next decision at {next_s!r} s: must be finite and >= 0")
+    return float(next_s)
 
 
 def _observation_bodies(update: PeerUpdate, quant: Quantizer) -> Iterable[bytes]:
@@ -382,11 +381,11 @@ def decode_fragment(payload: bytes | bytearray | memoryview | Sequence[int], are
     if len(body) != size:
         raise TunnelDecodeError(f"{kind.name} body of {len(body)} bytes, expected {size}")
     points = tuple(quant.decode(*_POINT.unpack_from(body, i * _POINT.size)) for i in range(expected))
-    next_ms = None
+    next_s = None
     if kind is Kind.PLAN:
         (raw,) = _NEXT_DECISION.unpack_from(body, expected * _POINT.size)
-        next_ms = None if raw == NO_NEXT_DECISION else raw
-    return Fragment(kind, sender, batch, index, count, stamp_ms, points=points, next_decision_ms=next_ms)
+        next_s = raw if math.isfinite(raw) and raw >= 0 else None  # NaN: none; anything else invalid is none too
+    return Fragment(kind, sender, batch, index, count, stamp_ms, points=points, next_decision_s=next_s)
 
 
 def _unpack_observations(body: bytes, sender: int, quant: Quantizer) -> tuple[Observation, ...]:
@@ -486,7 +485,7 @@ class TunnelReceiver:
             # every new plan is delivered: which one counts (the newest by its sender's stamp) is the
             # peer table's rule (mission.peers), the one both ways to fly share
             events.append(PlanReceived(frag.sender, frag.batch, stamp, frag.points[0], frag.points[1],
-                                       frag.next_decision_ms))
+                                       frag.next_decision_s))
         else:
             events.append(FoundReceived(frag.sender, frag.batch, stamp, frag.points[0]))
         if record.seen == (1 << record.count) - 1:

@@ -48,7 +48,7 @@ from swarm_mission.mission.starts import robot_starts
 from swarm_mission.mission.messages import PeerUpdate
 from swarm_mission.mission.observations import ObservationSet
 from swarm_mission.mission.peers import PeerTable
-from swarm_mission.mission.schedule import next_decision_ms, peers_ahead, turn
+from swarm_mission.mission.schedule import TIME_DECIMALS, next_decision_time, on_grid, peers_ahead, turn
 from swarm_mission.mission.sensing import sensor_readings
 from swarm_mission.observe.base import MissionObserver, NullObserver
 from swarm_mission.planning.params import params_from_config
@@ -60,7 +60,6 @@ from .result import MissionResult, RobotSummary
 
 FOUND, END, DELIVER, ARRIVE, WAKE = 0, 1, 2, 3, 4  # tie order at one instant
 MAPPING_MODES = ("swarm", "finder", "none")
-TIME_DECIMALS = 9
 GRID_SIZE = 100  # δ over a 100 × 100 grid of cell centres (10,000 points)
 
 
@@ -90,8 +89,8 @@ class RobotState:
     distance_done: float = 0.0  # over completed legs
     parked: bool = False
     path: list = field(default_factory=list)
-    decision_ms: int = 0  # the next decision's nominal instant (mission.schedule)
-    peer_next_ms: dict = field(default_factory=dict)  # peer -> its next decision's nominal instant, as heard
+    decision_s: float = 0.0  # the next decision's nominal instant (mission.schedule)
+    peer_next_s: dict = field(default_factory=dict)  # peer -> its next decision's nominal instant, as heard
     waiting: set | None = None  # agent.decide_in_sequence: the peers ahead it waits for at its waypoint
     wait_serial: int = 0
     waits: int = 0
@@ -175,7 +174,7 @@ class MissionRun:
     def push(self, t: float, kind: int, robot: int, payload: Any = None) -> None:
         # Event times on a nanosecond grid: legs of equal length (the sync variant, the first fan-out)
         # must arrive at the same instant, not 1e-15 s apart in an order set by rounding.
-        t = round(t, TIME_DECIMALS)
+        t = on_grid(t)
         self.sequence += 1
         heapq.heappush(self.heap, (t, kind, robot, self.sequence, payload))
 
@@ -208,8 +207,8 @@ class MissionRun:
         robot.distance_done += robot.leg.length
         robot.path.append((t, *robot.leg.end))
         if self.sequencing and robot.decisions > 0:
-            live = {p: ms for p, ms in robot.peer_next_ms.items() if robot.peers.is_alive(p, t)}
-            ahead = peers_ahead(robot.decision_ms, robot.index, live, self.config.mission.horizon)
+            live = {p: due for p, due in robot.peer_next_s.items() if robot.peers.is_alive(p, t)}
+            ahead = peers_ahead(robot.decision_s, robot.index, live, self.config.mission.horizon)
             if ahead:  # hold at the waypoint for their plans (agent/core_sequence.py)
                 robot.waiting = ahead
                 robot.waits += 1
@@ -251,8 +250,8 @@ class MissionRun:
         waypoint = fence_waypoint(plan.waypoint, self.world.arena, self.fence_margin)
         rate = self.config.mission.sensor_rate
         robot.leg = make_leg(position, waypoint, t, self.speed, min_duration=min_leg_duration(rate))
-        robot.decision_ms = next_decision_ms(robot.decision_ms, position, waypoint, self.speed, rate)
-        self.broadcast(robot, t, position, waypoint, robot.decision_ms)
+        robot.decision_s = next_decision_time(robot.decision_s, position, waypoint, self.speed, rate)
+        self.broadcast(robot, t, position, waypoint, robot.decision_s)
         self.observer.on_plan(robot.index, t, position, plan, robot.leg)
         on_model = getattr(self.observer, "on_model", None)  # optional: observers that draw the robot's GP
         if on_model is not None and not plan.first_decision and getattr(plan, "hyper", None) is not None:
@@ -287,8 +286,8 @@ class MissionRun:
 
     # --- the radio ------------------------------------------------------------------------------
 
-    def broadcast(self, sender: RobotState, t: float, leg_start: Point, waypoint: Point, next_ms: int | None) -> None:
-        message = PeerUpdate(sender.index, sender.decisions, t, tuple(sender.unshared), leg_start, waypoint, next_ms)
+    def broadcast(self, sender: RobotState, t: float, leg_start: Point, waypoint: Point, next_s: float | None) -> None:
+        message = PeerUpdate(sender.index, sender.decisions, t, tuple(sender.unshared), leg_start, waypoint, next_s)
         sender.unshared = []
         radio = self.config.radio
         here = sender.leg.position_at(t)
@@ -316,11 +315,11 @@ class MissionRun:
             peer.knowledge.extend(X, y)
         kept = peer.peers.update_plan(message.plan, t)  # the newest plan by its own stamp; heard now
         self.observer.on_message(message, peer.index, t, "delivered")
-        if kept and message.next_decision_ms is not None:
+        if kept and message.next_decision_s is not None:
             sender = message.sender
-            peer.peer_next_ms[sender] = message.next_decision_ms
+            peer.peer_next_s[sender] = message.next_decision_s
             if peer.waiting is not None and sender in peer.waiting and \
-                    turn(message.next_decision_ms, sender) > turn(peer.decision_ms, peer.index):
+                    turn(message.next_decision_s, sender) > turn(peer.decision_s, peer.index):
                 peer.waiting.discard(sender)
                 if not peer.waiting:  # its turn: decide now, after this event (a WAKE at this instant)
                     peer.wait_serial += 1

@@ -13,7 +13,7 @@ from swarm_mission.agent import core as ac
 from swarm_mission.agent import state_machine as sm
 from swarm_mission.mission.decision import take_decision
 from swarm_mission.mission.messages import PeerUpdate
-from swarm_mission.mission.schedule import next_decision_ms, peers_ahead, turn
+from swarm_mission.mission.schedule import next_decision_time, peers_ahead, turn, turn_stamp_ms
 from swarm_mission.planning.planner import plan_next_waypoint
 from swarm_mission.protocol import tunnel
 
@@ -92,10 +92,10 @@ def test_first_plans_carry_the_nominal_schedule_and_ties_are_exact():
     for s, d in sw.d.items():
         update = next(a.message for a in d.actions if isinstance(a, ac.Broadcast) and isinstance(a.message, PeerUpdate)
                       and a.message.waypoint is not None)
-        assert update.next_decision_ms == next_decision_ms(0, d.core.plan_position, update.waypoint, speed, rate)
+        assert update.next_decision_s == next_decision_time(0.0, d.core.plan_position, update.waypoint, speed, rate)
     # the fan's legs are all V·T long: one nominal instant for the three second decisions
-    assert {d.core.next_ms for d in sw.d.values()} == {round(1000 * sw.cfg.mission.horizon)}
-    assert sw.d[3].core.peer_next_ms == {1: sw.d[1].core.next_ms, 2: sw.d[2].core.next_ms}
+    assert {d.core.next_s for d in sw.d.values()} == {sw.cfg.mission.horizon}
+    assert sw.d[3].core.peer_next_s == {1: sw.d[1].core.next_s, 2: sw.d[2].core.next_s}
 
 
 def test_an_arrival_seen_first_still_waits_for_the_lower_sysid():
@@ -105,7 +105,7 @@ def test_an_arrival_seen_first_still_waits_for_the_lower_sysid():
     assert deciding(early) == []  # waiting is not inside a decision: a lockstep clock runs on
     first = sw.arrive(1)
     assert plans(first) and deciding(first) == [ac.DECIDING]  # nobody ahead: plan at once
-    assert of(first, ac.SendTurn) == [ac.SendTurn(sw.d[1].core.decision_ms)]
+    assert of(first, ac.SendTurn) == [ac.SendTurn(turn_stamp_ms(sw.d[1].core.decision_s))]
     before = len(sw.d[2].actions)
     sw.route(1, first)  # vehicle 1 is at its waypoint: vehicle 2 now holds the clock through its decision
     held = sw.d[2].actions[before:]
@@ -175,7 +175,7 @@ def test_a_lost_plan_holds_a_decision_for_sequence_wait_s_of_mission_time():
     # the next decision does not wait for it again: the plan we hold says vehicle 1 decided more
     # than a horizon T before our next decision (we missed the one since)
     sw.plan(2, plans(out)[0])
-    assert d.core.next_ms - d.core.peer_next_ms[1] >= 1000 * sw.cfg.mission.horizon
+    assert d.core.next_s - d.core.peer_next_s[1] >= sw.cfg.mission.horizon
     assert plans(sw.arrive(2)) and d.core.fill_summary(1.0).sequence["waits"] == 1
 
 
@@ -193,18 +193,18 @@ def test_without_the_option_agents_decide_at_once():
     assert sw.d[2].core.fill_summary(1.0).sequence["enabled"] is False
 
 
-@given(st.dictionaries(st.integers(1, 12), st.integers(0, 60_000), min_size=1, max_size=12))
-def test_the_sequence_is_a_total_order_so_its_first_never_waits(next_ms):
+@given(st.dictionaries(st.integers(1, 12), st.integers(0, 600).map(lambda k: k / 10), min_size=1, max_size=12))
+def test_the_sequence_is_a_total_order_so_its_first_never_waits(next_s):
     """Every robot about to decide at its own next instant: the first in (instant, sysid) has nobody
     ahead, and 'ahead' never runs both ways (no two robots wait for each other)."""
-    first = min(next_ms, key=lambda s: turn(next_ms[s], s))
-    assert peers_ahead(next_ms[first], first, next_ms, 20.0) == set()
-    for a in next_ms:
-        for b in peers_ahead(next_ms[a], a, next_ms, 20.0):
-            assert a not in peers_ahead(next_ms[b], b, next_ms, 20.0)
+    first = min(next_s, key=lambda s: turn(next_s[s], s))
+    assert peers_ahead(next_s[first], first, next_s, 20.0) == set()
+    for a in next_s:
+        for b in peers_ahead(next_s[a], a, next_s, 20.0):
+            assert a not in peers_ahead(next_s[b], b, next_s, 20.0)
 
 
 def test_a_schedule_tie_goes_by_sysid_and_a_long_missed_plan_is_not_waited_for():
-    assert peers_ahead(20_000, 3, {1: 20_000, 2: 20_000, 4: 20_000}, 20.0) == {1, 2}
-    assert peers_ahead(20_000, 1, {2: 19_999}, 20.0) == {2}
-    assert peers_ahead(45_000, 1, {2: 20_000}, 20.0) == set()  # 25 s behind ours: a plan of its we missed
+    assert peers_ahead(20.0, 3, {1: 20.0, 2: 20.0, 4: 20.0}, 20.0) == {1, 2}
+    assert peers_ahead(20.0, 1, {2: 19.999999999}, 20.0) == {2}
+    assert peers_ahead(45.0, 1, {2: 20.0}, 20.0) == set()  # 25 s behind ours: a plan of its we missed

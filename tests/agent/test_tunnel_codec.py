@@ -50,9 +50,9 @@ def updates(draw, arena=ARENA):
     if plan is None and not observations:
         plan = ((0.0, 1.0), (2.0, 3.0))
     leg_start, waypoint = plan if plan else (None, None)
-    next_ms = draw(st.none() | st.integers(0, 0xFFFFFFFE)) if plan else None
+    next_s = draw(st.none() | st.floats(0, 1e7, **finite)) if plan else None
     return PeerUpdate(sender, draw(st.integers(0, 0xFFFF)), draw(st.floats(-1e5, 1e5, **finite)),
-                      tuple(draw(st.permutations(observations))), leg_start, waypoint, next_ms)
+                      tuple(draw(st.permutations(observations))), leg_start, waypoint, next_s)
 
 
 def close_obs(a: Observation, b: Observation, quant: Quantizer) -> bool:
@@ -90,7 +90,7 @@ def test_round_trip_survives_drops_duplicates_and_reordering(update, data):
     for plan in plans:
         assert math.dist(plan.waypoint, update.waypoint) <= math.hypot(*quant.max_error) * 1.0001
         assert plan.as_peer_plan().vehicle == update.sender
-        assert plan.next_decision_ms == update.next_decision_ms  # exact: the schedule's ties must survive
+        assert plan.next_decision_s == update.next_decision_s  # exact: the schedule's ties must survive
     complete = [e for e in events if isinstance(e, BatchComplete)]
     assert len(complete) == (1 if len(kept) == len(frames) else 0)
 
@@ -240,12 +240,12 @@ def test_found_round_trip():
 
 def test_frame_sizes_and_layout():
     frames = encode_update(_update(n=20), ARENA)
-    assert [len(f) for f in frames] == [26, 121, 121, 44]
+    assert [len(f) for f in frames] == [30, 121, 121, 44]
     magic, version, kind, sender, batch, index, count, stamp = struct.unpack_from("<BBBBHBBi", frames[1])
     assert (magic, version, kind, sender, batch, index, count, stamp) == (0xB5, 2, 1, 3, 7, 1, 4, 125500)
-    assert struct.unpack_from("<I", frames[0], 20) == (0xFFFFFFFF,)  # no schedule kept: the 'none' value
-    scheduled = encode_update(dataclasses.replace(_update(n=0), next_decision_ms=140000), ARENA)
-    assert struct.unpack_from("<I", scheduled[0], 20) == (140000,)
+    assert math.isnan(struct.unpack_from("<d", frames[0], 20)[0])  # no schedule kept: NaN
+    scheduled = encode_update(dataclasses.replace(_update(n=0), next_decision_s=140.000000001), ARENA)
+    assert struct.unpack_from("<d", scheduled[0], 20) == (140.000000001,)
 
 
 @pytest.mark.parametrize("bad", [
@@ -260,8 +260,9 @@ def test_frame_sizes_and_layout():
     PeerUpdate(1, 0, 0.0, (Observation(500, 1, 1.0, 0, 1),)),  # far outside the position box
     PeerUpdate(1, 0, 0.0, (Observation(0, 1, 1.0, 0, 1, seq=-1),)),
     PeerUpdate(1, 0, 0.0, (), (math.inf, 0), (1, 1)),
-    PeerUpdate(1, 0, 0.0, (), (0, 0), (1, 1), -1),  # a next decision before the mission's start
-    PeerUpdate(1, 0, 0.0, (), (0, 0), (1, 1), 0xFFFFFFFF),  # the 'none' value itself
+    PeerUpdate(1, 0, 0.0, (), (0, 0), (1, 1), -1.0),  # a next decision before the mission's start
+    PeerUpdate(1, 0, 0.0, (), (0, 0), (1, 1), math.nan),  # 'none' is None, not NaN
+    PeerUpdate(1, 0, 0.0, (), (0, 0), (1, 1), math.inf),
 ])
 def test_encoder_refuses_what_the_wire_cannot_carry(bad):
     with pytest.raises(ValueError):

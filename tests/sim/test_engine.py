@@ -165,12 +165,17 @@ def test_escaped_decisions_are_counted_per_robot_and_per_mission(case1):
 
 
 def test_the_sequence_changes_nothing_with_the_default_radio(case1):
-    """A plan is delivered inside its sender's ARRIVE, which comes first at a tie: nobody waits."""
-    for seed in (0, 3):
-        sets = (f"mission.seed={seed}", "mission.t_max=20.0")
-        plain = simulate(case1(*sets), planner=random_walk, mapping="none")
-        sequenced = simulate(case1(*sets, "agent.decide_in_sequence=true"), planner=random_walk, mapping="none")
-        assert summary(sequenced) == summary(plain)
+    """A plan is delivered inside its sender's ARRIVE, which comes first at a tie, and a robot that
+    never waits decides exactly at its nominal instants (one grid, one arithmetic): nobody waits,
+    with the real planner's legs of every length (their near-ties keep the fast simulator's order)."""
+    from threadpoolctl import threadpool_limits
+
+    for seed in (1, 3):  # seeds whose missions a millisecond schedule would have changed
+        sets = (f"mission.seed={seed}",)
+        with threadpool_limits(1):
+            plain = simulate(case1(*sets), mapping="none")
+            sequenced = simulate(case1(*sets, "agent.decide_in_sequence=true"), mapping="none")
+        assert summary(sequenced) == summary(plain) and sequenced.tau == plain.tau
 
 
 def test_the_sequence_restores_the_tie_order_under_radio_latency():
