@@ -124,8 +124,10 @@ def test_tie_order_table_comes_from_the_committed_results():
         return "–" if tau is None else f"{tau:.3f}"
 
     for r in record["rows"]:
-        line = (f"| {r['case']} | {r['robots']} | {r['optimizer']} | {r['radio_latency_s']:g} | {r['found']} | "
+        line = (f"| {r['case']} | {r['robots']} | {r['optimizer']} | {r['radio_latency_s']:g} | "
+                f"{'yes' if r['sequence'] else 'no'} | {r['found']} | "
                 + ", ".join(fmt(x["tau"]) for x in r["runs"]) + f" | **{fmt(r['tau_median'])}** | "
                 + ", ".join(str(x["decisions"]) for x in r["runs"]) + " |")
         assert line in text, line
         assert "radio.latency_s" in r["command"] and r["command"].startswith("swarm-mission fastsim")
+        assert f"agent.decide_in_sequence={str(r['sequence']).lower()}" in r["command"]

@@ -173,7 +173,7 @@ def test_the_sequence_changes_nothing_with_the_default_radio(case1):
     for seed in (1, 3):  # seeds whose missions a millisecond schedule would have changed
         sets = (f"mission.seed={seed}",)
         with threadpool_limits(1):
-            plain = simulate(case1(*sets), mapping="none")
+            plain = simulate(case1(*sets, "agent.decide_in_sequence=false"), mapping="none")
             sequenced = simulate(case1(*sets, "agent.decide_in_sequence=true"), mapping="none")
         assert summary(sequenced) == summary(plain) and sequenced.tau == plain.tau
 
@@ -191,8 +191,8 @@ def test_the_sequence_restores_the_tie_order_under_radio_latency():
         with threadpool_limits(1):
             return simulate(cfg, mapping="none").tau
 
-    paper = tau()
-    assert abs(tau("radio.latency_s=0.001") - paper) > 1.0
+    paper = tau("agent.decide_in_sequence=false")
+    assert abs(tau("radio.latency_s=0.001", "agent.decide_in_sequence=false") - paper) > 1.0
     assert tau("radio.latency_s=0.001", "agent.decide_in_sequence=true") == pytest.approx(paper, abs=0.005)
 
 
