@@ -21,7 +21,8 @@ stays held from the peers' decisions through its own, as the fast simulator's on
 is deadlock-free: the peers ahead of a peer ahead are ahead of us too (the order is total), so
 when all of ours have arrived the first of them decides. A hold lasts at most
 ``agent.sequence_hold_s`` of wall (a plan lost, or a radio latency a held clock cannot deliver
-through); after it the clock runs and the wait goes on, on the mission clock. A lost ``SWTURN``
+through) without a plan from a peer ahead coming in; after it the clock runs and the wait goes on,
+on the mission clock. A lost ``SWTURN``
 costs only that hold: the clock runs on between a peer's decision and ours, a short hover.
 
 Only decisions at the end of a leg are on the schedule. A decision out of it (a re-plan after the
@@ -179,6 +180,9 @@ class SequenceRules:
             return  # a plan from before its turn (late, reordered): still ahead of us
         t.waiting.discard(sender)
         t.batches[sender] = (batch, self.tracker.mission_time() + BATCH_GRACE_S)
+        if t.holding:  # progress: the hold's wall allowance counts from here (a slow planner ahead is no loss)
+            self.turn_hold_serial += 1
+            self._out.append(TurnHoldTimer(self.turn_hold_serial, self.agent_cfg.sequence_hold_s))
         self._sequence_check()
         self._update_hold()  # the peers left may all have arrived
 

@@ -127,6 +127,19 @@ def clock_offsets(agent_summaries: dict, boot_offsets: dict | None) -> tuple[str
     return "raw time_boot_ms", {s: 0.0 for s in agent_summaries}
 
 
+def sequence_summary(vehicles: list[dict]) -> dict | None:
+    """The swarm's decision-sequence counts (agent.decide_in_sequence, agent/core_sequence.py)."""
+    entries = [v["sequence"] for v in vehicles if v.get("sequence")]
+    if not entries:
+        return None
+    keys = ("waits", "timeouts", "holds", "holds_expired", "batch_grace_used", "decisions_on_schedule",
+            "decisions_off_schedule")
+    total = {k: int(sum(int(e.get(k) or 0) for e in entries)) for k in keys}
+    total["waited_s"] = round(sum(float(e.get("waited_s") or 0.0) for e in entries), 3)
+    total["enabled"] = any(e.get("enabled") for e in entries)
+    return total
+
+
 def leg_speed_summary(config, vehicles: list[dict]) -> dict:
     """The legs' flown speed (each leg's highest ground speed) of all vehicles against V."""
     vmax = [v for entry in vehicles for v in ((entry.get("leg_speed") or {}).get("vmax_m_s") or [])]
@@ -167,6 +180,7 @@ def build_summary(config, run_dir: Path, sysids, exit_codes: dict, crashed: dict
         entry["mission_start_sim_s"] = None if start_ms is None or epoch is None else start_ms / 1000.0 - epoch
         entry["leg_speed"] = (summary or {}).get("leg_speed") or None
         entry["arming"] = (summary or {}).get("arming") or None
+        entry["sequence"] = (summary or {}).get("sequence") or None  # the decision sequence's waits
         if not entry["found"] and state.ending and "found" in str(state.ending.get("reason", "")):
             entry["found"] = True
         vehicles.append(entry)
@@ -226,6 +240,7 @@ def build_summary(config, run_dir: Path, sysids, exit_codes: dict, crashed: dict
         "mission_start_sim_s": None if swarm_start is None or epoch is None else swarm_start - epoch,
         "clock_reference": reference,
         "leg_speed": leg_speed_summary(config, vehicles),
+        "sequence": sequence_summary(vehicles),
         # how far apart the agents' own mission starts were (0 in the fast simulator; the start
         # barrier, agent.start_barrier_s, keeps it near the radio latency)
         "mission_start_spread_s": (max(mission_starts) - swarm_start) if mission_starts else None,

@@ -208,3 +208,22 @@ def test_a_schedule_tie_goes_by_sysid_and_a_long_missed_plan_is_not_waited_for()
     assert peers_ahead(20.0, 3, {1: 20.0, 2: 20.0, 4: 20.0}, 20.0) == {1, 2}
     assert peers_ahead(20.0, 1, {2: 19.999999999}, 20.0) == {2}
     assert peers_ahead(45.0, 1, {2: 20.0}, 20.0) == set()  # 25 s behind ours: a plan of its we missed
+
+
+def test_a_plan_coming_in_restarts_the_holds_wall_allowance():
+    """Three vehicles, vehicle 3 holding for 1 and 2: 1's plan is progress, so the hold's timer starts
+    again (vehicle 2 planning slowly is no reason to let the clock run)."""
+    sw = Swarm(3)
+    sw.arrive(3)
+    first, second = sw.arrive(1), sw.arrive(2)
+    sw.route(1, first)
+    sw.route(2, second)
+    d = sw.d[3]
+    assert d.core.deciding
+    timers, before = len(of(d.actions, ac.TurnHoldTimer)), len(d.actions)
+    sw.route(1, sw.plan(1, plans(first)[0]))
+    assert len(of(d.actions, ac.TurnHoldTimer)) == timers + 1 and d.core.deciding
+    assert not plans(d.actions[before:])  # still waiting for vehicle 2
+    stale = of(d.actions, ac.TurnHoldTimer)[-2]
+    d.feed(ac.TurnHoldDue(stale.serial))  # the first timer runs out: it no longer counts
+    assert d.core.deciding

@@ -83,6 +83,11 @@ def test_sim_three_vehicles_finds_the_source_and_writes_the_summary(tmp_path):
     assert ls["released_silent"] == 0 and ls["released_vehicle_dead"] == 0 and ls["holding_at_end"] == [], ls
     assert 0 <= ls["held_wall_s"] <= s["wall_s"] and ls["late_sim_s_max"] < 1.0, ls
     assert "lockstep: clock held" in text
+    # the decision sequence (on by default): every regular decision took its turn on the schedule
+    seq = s["sequence"]
+    assert seq["enabled"] and seq["decisions_off_schedule"] == 0, seq
+    assert seq["decisions_on_schedule"] + 3 >= s["decisions"] and seq["waits"] <= seq["decisions_on_schedule"], seq
+    assert all(v["sequence"]["enabled"] for v in s["per_vehicle"])
     assert [v["sysid"] for v in s["per_vehicle"]] == [1, 2, 3]
     for v in s["per_vehicle"]:
         for key in VEHICLE_FIELDS:
