@@ -131,3 +131,24 @@ def test_tie_order_table_comes_from_the_committed_results():
         assert line in text, line
         assert "radio.latency_s" in r["command"] and r["command"].startswith("swarm-mission fastsim")
         assert f"agent.decide_in_sequence={str(r['sequence']).lower()}" in r["command"]
+
+
+def test_sequence_lossy_table_comes_from_the_committed_results():
+    """docs/algorithm.md's choice 11 quotes docs/results/sequence-lossy.json row by row."""
+    import json
+
+    text = (ROOT / "docs" / "algorithm.md").read_text()
+    record = json.loads((ROOT / "docs" / "results" / "sequence-lossy.json").read_text())
+    assert record["rows"] and record["commit"] in text
+
+    def fmt(tau):
+        return "–" if tau is None else f"{tau:.3f}"
+
+    for r in record["rows"]:
+        line = (f"| {r['case']} | {r['robots']} | `{r['radio']}` | {'yes' if r['sequence'] else 'no'} | {r['found']} | "
+                + ", ".join(fmt(x["tau"]) for x in r["runs"]) + f" | **{fmt(r['tau_median'])}** | "
+                + ", ".join(str(x["decisions"]) for x in r["runs"]) + " |")
+        assert line in text, line
+        assert f"agent.decide_in_sequence={str(r['sequence']).lower()}" in r["command"]
+        assert all(f"--set {kv}" in r["command"] for kv in r["radio"].split())
+
