@@ -42,7 +42,7 @@ class AgentSection:
     # --- added for firmware-like autopilots (issue 14) ---
     arm_ready_timeout_s: float = 90.0  # autopilot s: a refused ARM is retried (back-off) this long before it fails
     # --- decisions due at one instant go in a sequence, as in the paper's simulation (agent/core_sequence.py) ---
-    decide_in_sequence: bool = True  # wait for the peers whose next decision comes first (mission.schedule)
+    decide_in_sequence: bool = False  # wait for the peers whose next decision comes first (mission.schedule)
     sequence_wait_s: float = 2.0  # mission s: the longest wait for the peers ahead (a plan lost, a peer dead)
     sequence_hold_s: float = 0.5  # wall s: the longest a wait for peers ahead that have all arrived holds the clock
 

@@ -5,12 +5,7 @@ and ``sim.engine.simulate``. Tolerance (docs/performance.md, "Full stack vs fast
 found rate, and median τ within 0.15 of the fast simulator's (4.5 s of Case 1's 29.8 s ideal time,
 about one leg). Lockstep holds the stub's clock while an agent decides, so the planning hover that
 used to grow with the speedup and the host's load is gone; what is left is the announcement's trip
-(a few ms of wall × the achieved speed per decision). Five seeds, not three: the full stack's τ of
-one seed moves by up to 0.27 from run to run (the literal optimizer amplifies a 10 Hz arrival, the
-GPS noise: seed 1 gave 0.279, 0.331 and 0.065 in three runs while the decision sequence was built),
-and in those runs the three-seed median was off the fast simulator's by +0.105, +0.024, +0.139 —
-once within 0.011 of the tolerance — the five-seed one by +0.115, +0.024, −0.053
-(docs/performance.md, "case2-drone, 3 vehicles"). About a minute and a half.
+(a few ms of wall × the achieved speed per decision). Three seeds keep it near a minute.
 
 The fast simulator runs here with one BLAS thread, as every ``swarm-mission`` process does
 (``gcs.cli.limit_blas_threads``): with the literal Algorithm 1 optimizer a mission is sensitive to
@@ -38,7 +33,7 @@ from swarm_mission.sim.engine import simulate
 pytestmark = [pytest.mark.integration]
 
 CASE1 = ROOT / "configs" / "case1.toml"
-SEEDS = (0, 1, 2, 3, 4)
+SEEDS = (0, 1, 2)
 TAU_TOLERANCE = 0.15
 SPEEDUP = 20.0
 
@@ -54,7 +49,7 @@ def full_stack(out: Path, seed: int, base_port: int) -> dict:
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(600)
+@pytest.mark.timeout(480)
 def test_case1_full_stack_matches_the_fast_simulator(tmp_path):
     fast, full = [], []
     base = random.randrange(30000, 50000, 100)

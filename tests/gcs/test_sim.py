@@ -83,11 +83,8 @@ def test_sim_three_vehicles_finds_the_source_and_writes_the_summary(tmp_path):
     assert ls["released_silent"] == 0 and ls["released_vehicle_dead"] == 0 and ls["holding_at_end"] == [], ls
     assert 0 <= ls["held_wall_s"] <= s["wall_s"] and ls["late_sim_s_max"] < 1.0, ls
     assert "lockstep: clock held" in text
-    # the decision sequence (on by default): every regular decision took its turn on the schedule
-    seq = s["sequence"]
-    assert seq["enabled"] and seq["decisions_off_schedule"] == 0, seq
-    assert seq["decisions_on_schedule"] + 3 >= s["decisions"] and seq["waits"] <= seq["decisions_on_schedule"], seq
-    assert all(v["sequence"]["enabled"] for v in s["per_vehicle"])
+    # the decision sequence is an option (agent.decide_in_sequence, off by default): counted, never waited
+    assert s["sequence"]["enabled"] is False and s["sequence"]["waits"] == 0, s["sequence"]
     assert [v["sysid"] for v in s["per_vehicle"]] == [1, 2, 3]
     for v in s["per_vehicle"]:
         for key in VEHICLE_FIELDS:
@@ -167,3 +164,26 @@ def test_in_process_agents_fly_the_mission_and_record_it(tmp_path):
     assert all(v["final_state"] == "done" for v in s["per_vehicle"])
     assert s["rrd"] and (out / "mission.rrd").stat().st_size > 0
     assert_nothing_left(out)
+
+
+@pytest.mark.timeout(120)
+def test_the_decision_sequence_over_udp(tmp_path):
+    """agent.decide_in_sequence against the stub, 3 agent processes, lockstep: every regular decision
+    takes its turn on the nominal schedule, waits end by the peers' plans (a lossless radio: no
+    timeouts), and a wait whose peers ahead have arrived holds the clock (docs/agent.md, "Deciding
+    in a sequence"). The mission's outcome is not the point (it is measured in docs/performance.md)."""
+    out = tmp_path / "run"
+    proc = start_sim(out, "--vehicles", "3", "--speedup", "15", "--base-port", "25600",
+                     "--set", "agent.decide_in_sequence=true", "--set", "mission.t_max=30")
+    text, _ = proc.communicate(timeout=100)
+    assert proc.returncode == 0, text
+    s = json.loads((out / "summary.json").read_text())
+    assert not s["crashed_agents"] and s["lockstep"]["released_silent"] == 0, s["notes"]
+    seq = s["sequence"]
+    assert seq["enabled"] and seq["decisions_off_schedule"] == 0 and seq["timeouts"] == 0, seq
+    assert seq["decisions_on_schedule"] >= max(3, s["decisions"] - 3), seq  # all but the 3 first decisions
+    assert seq["holds"] <= seq["waits"], seq
+    for v in s["per_vehicle"]:
+        assert v["sequence"]["enabled"] and v["final_state"] == "done", v
+    assert_nothing_left(out)
+
