@@ -95,7 +95,7 @@ def test_three_agents_fly_case1_to_found_and_land(make_stub, tmp_path):
         assert s.final_phase == "done" and s.success, s.one_line()
         assert s.found
         assert s.decisions >= 3 and s.observations_own > 10
-        assert s.commands["rejected"] == 0 and s.commands["accepted"] >= 5
+        assert s.commands["rejected"] == 0 and s.commands["accepted"] >= 5, (s.sysid, s.commands)  # which one, if any
         assert s.planning["count"] - s.decisions in (0, 1)  # a plan may finish after the mission ended
         assert s.tunnel["frames_sent"] > 0 and s.tunnel["frames_ok"] > 0
         assert s.tunnel["dropped_malformed"] > 0 and s.tunnel["ignored_other_type"] > 0
