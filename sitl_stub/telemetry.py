@@ -13,6 +13,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from swarm_mission.geo import to_e7
 
+from .gps import horizontal_error
+
 UINT16_MAX = 0xFFFF
 INT16_MAX = 0x7FFF
 
@@ -44,12 +46,12 @@ ALL_STREAMED = tuple(m for group in STREAM_GROUPS.values() for m in group)
 
 
 def noisy_geo(sv, t: float):
-    """The reported (GPS/EKF) position: true position plus seeded horizontal noise, redrawn per instant."""
+    """The reported (GPS/EKF) position: true position plus the GPS's horizontal error at this instant
+    (``sitl_stub/gps.py``: ArduPilot SITL's slow wander by default), one error per instant."""
     v = sv.vehicle
     if sv.noise_t != t:
         sv.noise_t = t
-        sigma = v.sitl.gps_noise_m
-        sv.noise = (float(sv.gps_rng.normal(0.0, sigma)), float(sv.gps_rng.normal(0.0, sigma))) if sigma > 0 else (0.0, 0.0)
+        sv.noise = horizontal_error(v.sitl.gps_noise_model, v.sitl.gps_noise_m, v.uptime(t), sv.gps_rng)
         p = v.pos
         sv.noise_geo = v.frame.arena_to_geo(p[0] + sv.noise[0], p[1] + sv.noise[1], p[2])
         sv.noise_ned = v.frame.arena_to_ned(v.home_geo, p[0] + sv.noise[0], p[1] + sv.noise[1], p[2])

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 
 AUTOPILOTS = ("stub", "ardupilot")
+GPS_NOISE_MODELS = ("wander", "white")  # sitl_stub/gps.py
 
 
 @dataclass(frozen=True)
@@ -19,7 +20,8 @@ class SitlSection:
     port_step: int = 10
     ground_url: str = "127.0.0.1:14550"  # the stub sends every vehicle's traffic here (SITL convention); "" = none
     speedup: float = 1.0
-    gps_noise_m: float = 0.0  # σ of horizontal GPS noise, m
+    gps_noise_m: float = 0.0  # horizontal GPS error, m: the wander's radius, or the white noise's σ
+    gps_noise_model: str = "wander"  # "wander": ArduPilot SITL's SIM_GPS1_HNSE (a 12.6 s circle); "white": per-instant draws
     max_speed: float = 10.0  # initial WPNAV_SPEED, m/s (ArduCopter's default 1000 cm/s; issue 14)
     max_accel: float = 2.5  # horizontal acceleration limit, m/s² (initial WPNAV_ACCEL)
     max_climb: float = 2.5  # climb/descent rate limit, m/s (initial WPNAV_SPEED_UP / _DN)
@@ -74,6 +76,8 @@ class SitlSection:
             yield "signal_name", "must be 1..10 characters (NAMED_VALUE_FLOAT name)"
         if not 1 <= len(self.detector_name) <= 10:
             yield "detector_name", "must be 1..10 characters (NAMED_VALUE_INT name)"
+        if self.gps_noise_model not in GPS_NOISE_MODELS:
+            yield "gps_noise_model", f"must be one of {', '.join(GPS_NOISE_MODELS)}"
         if self.autopilot not in AUTOPILOTS:
             yield "autopilot", f"must be one of {', '.join(AUTOPILOTS)}"
         if self.ground_url and not _valid_hostport(self.ground_url):
