@@ -153,9 +153,13 @@ class SequenceRules:
         t.holding = want
         if want:
             self.sequence.holds += 1
-            self.turn_hold_serial += 1
-            self._out.append(TurnHoldTimer(self.turn_hold_serial, self.agent_cfg.sequence_hold_s))
+            self._start_hold_timer()
         self._announce_decision()
+
+    def _start_hold_timer(self) -> None:
+        """The hold's wall allowance starts (again): a TurnHoldDue of an older serial is ignored."""
+        self.turn_hold_serial += 1
+        self._out.append(TurnHoldTimer(self.turn_hold_serial, self.agent_cfg.sequence_hold_s))
 
     def _on_turn_hold_due(self, e: TurnHoldDue) -> None:
         t = self.turn
@@ -181,8 +185,7 @@ class SequenceRules:
         t.waiting.discard(sender)
         t.batches[sender] = (batch, self.tracker.mission_time() + BATCH_GRACE_S)
         if t.holding:  # progress: the hold's wall allowance counts from here (a slow planner ahead is no loss)
-            self.turn_hold_serial += 1
-            self._out.append(TurnHoldTimer(self.turn_hold_serial, self.agent_cfg.sequence_hold_s))
+            self._start_hold_timer()
         self._sequence_check()
         self._update_hold()  # the peers left may all have arrived
 
@@ -236,7 +239,3 @@ class SequenceRules:
         waited = max(0.0, self.tracker.mission_time() - t.since_s)
         self.sequence.waited_s += waited
         self.sequence.longest_s = max(self.sequence.longest_s, waited)
-
-    @property
-    def waiting_for_turn(self) -> bool:
-        return self.turn is not None
