@@ -14,6 +14,7 @@ row is reproducible; draw 0 is the unmoved mission.
 
 from __future__ import annotations
 
+import math
 import statistics
 from typing import Callable, Iterable
 
@@ -89,4 +90,114 @@ def markdown(report: dict) -> str:
             cells.append(f"seed {s}: " + ", ".join(taus))
         medians = ", ".join("–" if m is None else f"{m:.3f}" for m in row["median_tau_per_draw"])
         lines.append(f"| {row['sigma_m']:g} | {'; '.join(cells)} | {medians} | {row['draws_within_tolerance']} |")
+    return "\n".join(lines)
+
+
+# ============================================================================ one decision
+
+class _Captured(Exception):
+    """Raised by the capturing planner: the mission stops at the decision asked for."""
+
+
+def captured_decision(config, robot: int, decision: int):
+    """The planner's arguments at robot ``robot``'s decision ``decision`` (its k_r: 0 the fan, 1 the
+    first after it) in the fast simulator, and that robot's last leg: ``(args, kwargs, leg, samples)``
+    with ``samples`` the positions it took on that leg."""
+    from swarm_mission.observe.base import NullObserver
+    from swarm_mission.planning.planner import plan_next_waypoint
+
+    captured = {}
+
+    class LastLeg(NullObserver):
+        leg, taken = None, []
+
+        def on_plan(self, r, t, position, plan, leg):
+            if r == robot:
+                self.leg, self.taken = leg, []
+
+        def on_observation(self, r, obs):
+            if r == robot and self.leg is not None and obs.t >= self.leg.t_start:
+                self.taken.append((obs.x, obs.y))
+
+    def planner(*args, **kwargs):
+        if kwargs.get("robot_index") == robot and kwargs.get("decision_index") == decision:
+            captured["call"] = (args, dict(kwargs))
+            raise _Captured
+        return plan_next_waypoint(*args, **kwargs)
+
+    observer = LastLeg()
+    try:
+        simulate(config, planner=planner, observer=observer, mapping="none")
+    except _Captured:
+        return (*captured["call"], observer.leg, np.asarray(observer.taken, dtype=float).reshape(-1, 2))
+    raise ValueError(f"robot {robot} took no decision {decision} before the mission ended")
+
+
+def decision_sensitivity(config_path: str, seed: int, robots: int, robot: int, decision: int,
+                         shifts_m: Iterable[float], jitters_m: Iterable[float], draws: int,
+                         overrides: Iterable[str] = ()) -> dict:
+    """One decision of the fast simulator, taken again on slightly different samples.
+
+    The decision's own inputs (the robot's and its peers' samples, the peers' plans, the time), then:
+    every sample of the robot's last leg moved along that leg by d (``shifts_m``; < 0: back, the lag
+    of a copter that accelerates from rest; > 0: ahead), and every sample's position moved by
+    N(0, σ²) per axis (``jitters_m``, ``draws`` draws each, generator
+    ``default_rng([seed, robot, decision, draw, round(σ·1e6)])``). The planner's random stream is the
+    same copy for every variant, so only the samples differ.
+    """
+    import copy
+
+    from swarm_mission.planning.planner import plan_next_waypoint
+
+    config = load_config(config_path, [f"mission.seed={seed}", f"mission.robots={robots}", *overrides])
+    args, kwargs, leg, taken = captured_decision(config, robot, decision)
+    position, X, y, peer_plans, params, t, rng = args
+    own = np.zeros(len(X), dtype=bool)
+    for p in taken:
+        own |= np.all(np.abs(X - p) <= 1e-9, axis=1)
+    direction = np.subtract(leg.end, leg.start)
+    direction = direction / max(float(np.hypot(*direction)), 1e-12)
+
+    def decide(samples: np.ndarray) -> list[float]:
+        plan = plan_next_waypoint(position, samples, y, peer_plans, params, t, copy.deepcopy(rng), **kwargs)
+        return [round(float(plan.waypoint[0]), 3), round(float(plan.waypoint[1]), 3)]
+
+    unchanged = decide(X)
+    variants = []
+    for d in shifts_m:
+        moved = X.copy()
+        moved[own] += d * direction
+        variants.append({"kind": "along the last leg", "m": d, "waypoint": decide(moved)})
+    for sigma in jitters_m:
+        for draw in range(draws):
+            r = np.random.default_rng([seed, robot, decision, draw, int(round(sigma * 1e6))])
+            variants.append({"kind": "jitter", "m": sigma, "draw": draw,
+                             "waypoint": decide(X + r.normal(0.0, sigma, X.shape))})
+    heading = _heading(position, unchanged)
+    for v in variants:  # the leg's direction: a flipped decision turns by tens of degrees, a moved one by a few
+        v["heading_deg"] = round(_heading(position, v["waypoint"]), 1)
+        v["turned_deg"] = round(abs((v["heading_deg"] - heading + 180.0) % 360.0 - 180.0), 1)
+    return {"experiment": "decision", "config": str(config_path), "seed": seed, "robots": robots, "robot": robot,
+            "decision": decision, "mission_time_s": t, "position": [float(position[0]), float(position[1])],
+            "samples": int(len(y)), "last_leg_samples": int(own.sum()), "waypoint": unchanged,
+            "heading_deg": round(heading, 1),
+            "overrides": list(overrides), "variants": variants}
+
+
+def _heading(position, waypoint) -> float:
+    """The leg's direction, degrees counter-clockwise from east (arena x)."""
+    return math.degrees(math.atan2(waypoint[1] - position[1], waypoint[0] - position[0])) % 360.0
+
+
+def decision_markdown(report: dict) -> str:
+    lines = [f"Robot {report['robot']}, decision {report['decision']} (t = {report['mission_time_s']:g} s, "
+             f"{report['samples']} samples, {report['last_leg_samples']} on its last leg): waypoint "
+             f"({report['waypoint'][0]:.2f}, {report['waypoint'][1]:.2f}), heading {report['heading_deg']:g}°, "
+             "as flown.", "",
+             "| samples moved | by (m) | waypoint | heading (°) | turned by (°) |", "|---|---|---|---|---|"]
+    for v in report["variants"]:
+        what = v["kind"] + (f", draw {v['draw']}" if "draw" in v else "")
+        turned = f"**{v['turned_deg']:g}**" if v["turned_deg"] >= 20.0 else f"{v['turned_deg']:g}"
+        lines.append(f"| {what} | {v['m']:+g} | ({v['waypoint'][0]:.2f}, {v['waypoint'][1]:.2f}) | "
+                     f"{v['heading_deg']:g} | {turned} |")
     return "\n".join(lines)

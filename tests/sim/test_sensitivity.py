@@ -49,3 +49,43 @@ def test_the_command_writes_its_json(tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     report = json.loads(out.read_text())
     assert report["command"].startswith("swarm-mission experiment perturb") and report["rows"][0]["sigma_m"] == 0.1
+
+
+def test_one_decision_taken_again_is_the_decision_flown_and_moves_only_where_the_samples_move():
+    from swarm_mission.observe.base import NullObserver
+    from swarm_mission.sim.engine import simulate
+    from swarm_mission.sim.sensitivity import decision_markdown, decision_sensitivity
+
+    report = decision_sensitivity(CASE1, 0, 3, 2, 1, [0.0, -0.01], [0.0, 0.002], 2,
+                                  ["mission.t_max=12", "mission.robots=3"])
+
+    class Plans(NullObserver):
+        waypoints = []
+
+        def on_plan(self, r, t, position, plan, leg):
+            if r == 2:
+                self.waypoints.append(list(leg.end))
+
+    observer = Plans()
+    simulate(load_config(CASE1, ["mission.seed=0", "mission.robots=3", "mission.t_max=12"]), observer=observer,
+             mapping="none")
+    assert np.allclose(report["waypoint"], observer.waypoints[1], atol=1e-3)  # robot 2's decision 1, as flown
+    assert report["last_leg_samples"] >= 1 and report["samples"] > report["last_leg_samples"]
+    unmoved = [v for v in report["variants"] if v["m"] == 0.0]
+    assert len(unmoved) == 3 and all(v["waypoint"] == report["waypoint"] and v["turned_deg"] == 0 for v in unmoved)
+    assert [v["kind"] for v in report["variants"]].count("jitter") == 4
+    assert "| along the last leg | -0.01 |" in decision_markdown(report)
+
+
+def test_the_decision_option_on_the_command_line(tmp_path):
+    out = tmp_path / "decision.json"
+    proc = subprocess.run([sys.executable, *CLI, "experiment", "perturb", CASE1, "--robots", "3", "--seeds", "0",
+                           "--decision", "1:1", "--shifts", "-0.01", "--sigmas", "0.001", "--draws", "2",
+                           "--set", "mission.t_max=12", "--json", str(out)], cwd=ROOT, capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(out.read_text())
+    assert report["robot"] == 1 and report["decision"] == 1 and len(report["variants"]) == 3
+    bad = subprocess.run([sys.executable, *CLI, "experiment", "perturb", CASE1, "--decision", "9:1"], cwd=ROOT,
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr and bad.stderr.count("\n") == 1, bad.stderr

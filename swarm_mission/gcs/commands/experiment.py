@@ -112,6 +112,12 @@ def register(subparsers) -> None:
     perturb.add_argument("--draws", type=_draws, default=6, help="missions per seed and sigma, the first unmoved (default 6)")
     perturb.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                          help="override a config key in every mission (repeatable)")
+    perturb.add_argument("--decision", type=_decision, default=None, metavar="ROBOT:K",
+                         help="instead: take robot ROBOT's decision K (1 = the first after the fan) of the first "
+                              "seed again with its samples moved (--shifts along its last leg, and --sigmas as "
+                              "jitter, --draws each)")
+    perturb.add_argument("--shifts", type=_signed_floats, default=[-0.5, -0.2, -0.1, -0.05, -0.02, 0.02, 0.05, 0.1],
+                         metavar="LIST", help="with --decision: moves along the last leg, m (default -0.5..0.1)")
     perturb.add_argument("--json", metavar="PATH", help="also write the report here")
     perturb.add_argument("--quiet", action="store_true", help="no line per mission")
     perturb.set_defaults(func=run_perturb)
@@ -134,6 +140,26 @@ def _draws(text: str) -> int:
     if draws < 2:
         raise argparse.ArgumentTypeError("must be >= 2 (draw 0 is the unmoved mission)")
     return draws
+
+
+def _decision(text: str) -> tuple[int, int]:
+    robot, sep, k = text.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        value = (int(robot), int(k))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected ROBOT:K (e.g. 1:1), got {text!r}") from None
+    if value[0] < 1 or value[1] < 1:
+        raise argparse.ArgumentTypeError("ROBOT and K must be >= 1")
+    return value
+
+
+def _signed_floats(text: str) -> list[float]:
+    try:
+        return [float(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
 
 
 def _floats(text: str) -> list[float]:
@@ -189,20 +215,47 @@ def run_scaling(args) -> int:
 
 
 def run_perturb(args) -> int:
-    import json
-
     from threadpoolctl import threadpool_limits
 
     from swarm_mission.config import load_config
     from swarm_mission.sim.sensitivity import markdown, perturbation_rows
 
     robots = args.robots or load_config(args.config, args.overrides).mission.robots
+    if args.decision is not None:
+        return _perturb_decision(args, robots)
     with threadpool_limits(1):  # as every swarm-mission process: the literal optimizer is rounding-sensitive
         report = perturbation_rows(args.config, args.seeds, robots, args.sigmas, args.draws, args.overrides,
                                    progress=None if args.quiet else print)
+    return _report(args, report, markdown)
+
+
+def _report(args, report: dict, render) -> int:
+    """Print a perturb report (with its command and provenance), and write it to --json."""
+    import json
+
     report.update(command=_command_line(), **_provenance())
-    print(markdown(report))
+    print(render(report))
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=1) + "\n")
         print(f"wrote {args.json}")
     return 0
+
+
+def _perturb_decision(args, robots: int) -> int:
+    from threadpoolctl import threadpool_limits
+
+    from swarm_mission.sim.sensitivity import decision_markdown, decision_sensitivity
+
+    robot, k = args.decision
+    if robot > robots:
+        print(f"swarm-mission experiment perturb: --decision robot {robot} > the swarm's {robots} robots",
+              file=sys.stderr)
+        return 2
+    with threadpool_limits(1):
+        try:
+            report = decision_sensitivity(args.config, args.seeds[0], robots, robot, k, args.shifts, args.sigmas,
+                                          args.draws, args.overrides)
+        except ValueError as exc:
+            print(f"swarm-mission experiment perturb: {exc}", file=sys.stderr)
+            return 2
+    return _report(args, report, decision_markdown)
