@@ -135,7 +135,7 @@ def captured_decision(config, robot: int, decision: int):
 
 def decision_sensitivity(config_path: str, seed: int, robots: int, robot: int, decision: int,
                          shifts_m: Iterable[float], jitters_m: Iterable[float], draws: int,
-                         overrides: Iterable[str] = ()) -> dict:
+                         overrides: Iterable[str] = (), against=None) -> dict:
     """One decision of the fast simulator, taken again on slightly different samples.
 
     The decision's own inputs (the robot's and its peers' samples, the peers' plans, the time), then:
@@ -144,6 +144,10 @@ def decision_sensitivity(config_path: str, seed: int, robots: int, robot: int, d
     N(0, σ²) per axis (``jitters_m``, ``draws`` draws each, generator
     ``default_rng([seed, robot, decision, draw, round(σ·1e6)])``). The planner's random stream is the
     same copy for every variant, so only the samples differ.
+
+    ``against``: a full-stack run directory (``swarm-mission sim --out``) of the same mission; the
+    report then also gives that vehicle's decision (its journal's plan ``decision``) and how far
+    along the leg its samples of the last leg were from the fast simulator's (``full_stack``).
     """
     import copy
 
@@ -177,11 +181,47 @@ def decision_sensitivity(config_path: str, seed: int, robots: int, robot: int, d
     for v in variants:  # the leg's direction: a flipped decision turns by tens of degrees, a moved one by a few
         v["heading_deg"] = round(_heading(position, v["waypoint"]), 1)
         v["turned_deg"] = round(abs((v["heading_deg"] - heading + 180.0) % 360.0 - 180.0), 1)
-    return {"experiment": "decision", "config": str(config_path), "seed": seed, "robots": robots, "robot": robot,
-            "decision": decision, "mission_time_s": t, "position": [float(position[0]), float(position[1])],
-            "samples": int(len(y)), "last_leg_samples": int(own.sum()), "waypoint": unchanged,
+    report = {"experiment": "decision", "config": str(config_path), "seed": seed, "robots": robots, "robot": robot,
+              "decision": decision, "mission_time_s": t, "position": [float(position[0]), float(position[1])],
+              "samples": int(len(y)), "last_leg_samples": int(own.sum()), "waypoint": unchanged,
+              "heading_deg": round(heading, 1),
+              "overrides": list(overrides), "variants": variants}
+    if against is not None:
+        report["full_stack"] = full_stack_decision(against, robot, decision, leg, direction, taken, heading)
+    return report
+
+
+def full_stack_decision(run_dir, robot: int, decision: int, leg, direction, fast_samples, fast_heading) -> dict:
+    """The same decision in a full-stack run: its journal's plan and the last leg's samples.
+
+    ``along_track_offset_m``: for each of the vehicle's samples between its previous and this
+    decision, the signed distance along the fast simulator's leg to the nearest of the fast
+    simulator's samples (< 0: behind); its median is the lag the decision saw.
+    """
+    import json
+    from pathlib import Path
+
+    journal = Path(run_dir) / "agents" / str(robot) / f"agent-{robot}.jsonl"
+    rows = [json.loads(line) for line in journal.read_text().splitlines() if line.strip()]
+    plans = {r["n"]: r for r in rows if r.get("k") == "plan"}
+    if decision not in plans or decision - 1 not in plans:
+        raise ValueError(f"{journal}: no plans {decision - 1} and {decision} in the journal")
+    t0, t1 = plans[decision - 1]["t"], plans[decision]["t"]
+    samples = np.array([(r["x"], r["y"]) for r in rows
+                        if r.get("k") == "obs" and r.get("veh") == robot and t0 <= r["t"] <= t1], dtype=float)
+    start = np.asarray(leg.start, dtype=float)
+    fast_s = np.sort((np.asarray(fast_samples) - start) @ direction)
+    offsets = []
+    for s_full in (samples - start) @ direction if len(samples) else []:
+        nearest = fast_s[np.argmin(np.abs(fast_s - s_full))]
+        offsets.append(round(float(s_full - nearest), 3))
+    plan = plans[decision]
+    heading = _heading(plan["ls"], plan["wp"])
+    return {"run": str(run_dir), "mission_time_s": t1, "position": plan["ls"], "waypoint": plan["wp"],
             "heading_deg": round(heading, 1),
-            "overrides": list(overrides), "variants": variants}
+            "turned_deg": round(abs((heading - fast_heading + 180.0) % 360.0 - 180.0), 1),
+            "along_track_offset_m": offsets,
+            "median_offset_m": round(float(np.median(offsets)), 3) if offsets else None}
 
 
 def _heading(position, waypoint) -> float:
@@ -200,4 +240,11 @@ def decision_markdown(report: dict) -> str:
         turned = f"**{v['turned_deg']:g}**" if v["turned_deg"] >= 20.0 else f"{v['turned_deg']:g}"
         lines.append(f"| {what} | {v['m']:+g} | ({v['waypoint'][0]:.2f}, {v['waypoint'][1]:.2f}) | "
                      f"{v['heading_deg']:g} | {turned} |")
+    full = report.get("full_stack")
+    if full:
+        lines += ["", f"The full stack ({full['run']}): at t = {full['mission_time_s']:g} s from "
+                      f"({full['position'][0]:.2f}, {full['position'][1]:.2f}) to "
+                      f"({full['waypoint'][0]:.2f}, {full['waypoint'][1]:.2f}), heading {full['heading_deg']:g}° "
+                      f"(turned by {full['turned_deg']:g}°); its {len(full['along_track_offset_m'])} samples of "
+                      f"the last leg {full['median_offset_m']:+.3f} m along it from the fast simulator's (median)."]
     return "\n".join(lines)

@@ -118,6 +118,9 @@ def register(subparsers) -> None:
                               "jitter, --draws each)")
     perturb.add_argument("--shifts", type=_signed_floats, default=[-0.5, -0.2, -0.1, -0.05, -0.02, 0.02, 0.05, 0.1],
                          metavar="LIST", help="with --decision: moves along the last leg, m (default -0.5..0.1)")
+    perturb.add_argument("--against", metavar="RUN_DIR", default=None,
+                         help="with --decision: a `swarm-mission sim --out` directory of the same mission, to "
+                              "compare its decision and its samples' positions")
     perturb.add_argument("--json", metavar="PATH", help="also write the report here")
     perturb.add_argument("--quiet", action="store_true", help="no line per mission")
     perturb.set_defaults(func=run_perturb)
@@ -254,8 +257,8 @@ def _perturb_decision(args, robots: int) -> int:
     with threadpool_limits(1):
         try:
             report = decision_sensitivity(args.config, args.seeds[0], robots, robot, k, args.shifts, args.sigmas,
-                                          args.draws, args.overrides)
-        except ValueError as exc:
+                                          args.draws, args.overrides, against=args.against)
+        except (ValueError, OSError) as exc:
             print(f"swarm-mission experiment perturb: {exc}", file=sys.stderr)
             return 2
     return _report(args, report, decision_markdown)
