@@ -68,8 +68,11 @@ def test_two_of_five_vehicles_killed_the_rest_find_the_source_and_the_dead_plans
     faults = ", ".join(f'{{kind="kill", vehicle={d}, at_mission={KILL_AT_MISSION_S:g}}}' for d in dead)
     # the dead vehicles' agents hold (their autopilot link is gone for good) until the orchestrator
     # ends the mission at T_max + end_grace_sim_s and stops them (SIGTERM: an RTL that cannot go out)
+    # about dead vehicles, not the optimizer: the literal Algorithm 1 solve can stall the three
+    # survivors at the local peak (1.559, 0.752) until T_max (docs/algorithm.md, "Known stall"; seen in
+    # a fresh-clone CI run at a3ac736, all three there from t ≈ 30 s)
     run = Run(out, vehicles=5, speedup=SPEEDUP, overrides=[f"agent.peer_timeout_s={PEER_TIMEOUT_S:g}",
-                                                           f"faults=[{faults}]"],
+                                                           f"faults=[{faults}]", "planner.optimizer=global"],
               end_grace_sim_s=45.0, stop_grace_s=20.0)
     s = run.run()
 
