@@ -109,7 +109,8 @@ def captured_decision(config, robot: int, decision: int):
     captured = {}
 
     class LastLeg(NullObserver):
-        leg, taken = None, []
+        def __init__(self):
+            self.leg, self.taken = None, []
 
         def on_plan(self, r, t, position, plan, leg):
             if r == robot:
@@ -135,7 +136,7 @@ def captured_decision(config, robot: int, decision: int):
 
 def decision_sensitivity(config_path: str, seed: int, robots: int, robot: int, decision: int,
                          shifts_m: Iterable[float], jitters_m: Iterable[float], draws: int,
-                         overrides: Iterable[str] = (), against=None) -> dict:
+                         overrides: Iterable[str] = (), against: tuple[str, list[dict]] | None = None) -> dict:
     """One decision of the fast simulator, taken again on slightly different samples.
 
     The decision's own inputs (the robot's and its peers' samples, the peers' plans, the time), then:
@@ -145,9 +146,9 @@ def decision_sensitivity(config_path: str, seed: int, robots: int, robot: int, d
     ``default_rng([seed, robot, decision, draw, round(σ·1e6)])``). The planner's random stream is the
     same copy for every variant, so only the samples differ.
 
-    ``against``: a full-stack run directory (``swarm-mission sim --out``) of the same mission; the
-    report then also gives that vehicle's decision (its journal's plan ``decision``) and how far
-    along the leg its samples of the last leg were from the fast simulator's (``full_stack``).
+    ``against``: a full-stack run of the same mission, ``(name, the robot's journal records)``; the
+    report then also gives that vehicle's decision and how far along the leg its samples of the
+    last leg were from the fast simulator's (``full_stack``).
     """
     import copy
 
@@ -180,32 +181,29 @@ def decision_sensitivity(config_path: str, seed: int, robots: int, robot: int, d
     heading = _heading(position, unchanged)
     for v in variants:  # the leg's direction: a flipped decision turns by tens of degrees, a moved one by a few
         v["heading_deg"] = round(_heading(position, v["waypoint"]), 1)
-        v["turned_deg"] = round(abs((v["heading_deg"] - heading + 180.0) % 360.0 - 180.0), 1)
+        v["turned_deg"] = round(_turned(v["heading_deg"], heading), 1)
     report = {"experiment": "decision", "config": str(config_path), "seed": seed, "robots": robots, "robot": robot,
               "decision": decision, "mission_time_s": t, "position": [float(position[0]), float(position[1])],
               "samples": int(len(y)), "last_leg_samples": int(own.sum()), "waypoint": unchanged,
               "heading_deg": round(heading, 1),
               "overrides": list(overrides), "variants": variants}
     if against is not None:
-        report["full_stack"] = full_stack_decision(against, robot, decision, leg, direction, taken, heading)
+        report["full_stack"] = full_stack_decision(*against, robot, decision, leg, direction, taken, heading)
     return report
 
 
-def full_stack_decision(run_dir, robot: int, decision: int, leg, direction, fast_samples, fast_heading) -> dict:
-    """The same decision in a full-stack run: its journal's plan and the last leg's samples.
+def full_stack_decision(run: str, rows: list[dict], robot: int, decision: int, leg, direction, fast_samples,
+                        fast_heading) -> dict:
+    """The same decision in a full-stack run: from its agent's journal ``rows`` (the records, in
+    order), the plan of decision ``decision`` and the samples of the leg before it.
 
     ``along_track_offset_m``: for each of the vehicle's samples between its previous and this
     decision, the signed distance along the fast simulator's leg to the nearest of the fast
     simulator's samples (< 0: behind); its median is the lag the decision saw.
     """
-    import json
-    from pathlib import Path
-
-    journal = Path(run_dir) / "agents" / str(robot) / f"agent-{robot}.jsonl"
-    rows = [json.loads(line) for line in journal.read_text().splitlines() if line.strip()]
     plans = {r["n"]: r for r in rows if r.get("k") == "plan"}
     if decision not in plans or decision - 1 not in plans:
-        raise ValueError(f"{journal}: no plans {decision - 1} and {decision} in the journal")
+        raise ValueError(f"{run}: no plans {decision - 1} and {decision} in vehicle {robot}'s journal")
     t0, t1 = plans[decision - 1]["t"], plans[decision]["t"]
     samples = np.array([(r["x"], r["y"]) for r in rows
                         if r.get("k") == "obs" and r.get("veh") == robot and t0 <= r["t"] <= t1], dtype=float)
@@ -217,9 +215,9 @@ def full_stack_decision(run_dir, robot: int, decision: int, leg, direction, fast
         offsets.append(round(float(s_full - nearest), 3))
     plan = plans[decision]
     heading = _heading(plan["ls"], plan["wp"])
-    return {"run": str(run_dir), "mission_time_s": t1, "position": plan["ls"], "waypoint": plan["wp"],
+    return {"run": run, "mission_time_s": t1, "position": plan["ls"], "waypoint": plan["wp"],
             "heading_deg": round(heading, 1),
-            "turned_deg": round(abs((heading - fast_heading + 180.0) % 360.0 - 180.0), 1),
+            "turned_deg": round(_turned(heading, fast_heading), 1),
             "along_track_offset_m": offsets,
             "median_offset_m": round(float(np.median(offsets)), 3) if offsets else None}
 
@@ -227,6 +225,11 @@ def full_stack_decision(run_dir, robot: int, decision: int, leg, direction, fast
 def _heading(position, waypoint) -> float:
     """The leg's direction, degrees counter-clockwise from east (arena x)."""
     return math.degrees(math.atan2(waypoint[1] - position[1], waypoint[0] - position[0])) % 360.0
+
+
+def _turned(heading_deg: float, other_deg: float) -> float:
+    """The angle between two headings, 0..180°."""
+    return abs((heading_deg - other_deg + 180.0) % 360.0 - 180.0)
 
 
 def decision_markdown(report: dict) -> str:

@@ -60,7 +60,8 @@ def test_one_decision_taken_again_is_the_decision_flown_and_moves_only_where_the
                                   ["mission.t_max=12", "mission.robots=3"])
 
     class Plans(NullObserver):
-        waypoints = []
+        def __init__(self):
+            self.waypoints = []
 
         def on_plan(self, r, t, position, plan, leg):
             if r == 2:
@@ -95,15 +96,12 @@ def test_the_full_stack_side_of_a_decision_from_its_journal(tmp_path):
     from swarm_mission.mission.legs import make_leg
     from swarm_mission.sim.sensitivity import full_stack_decision
 
-    journal = tmp_path / "agents" / "1" / "agent-1.jsonl"
-    journal.parent.mkdir(parents=True)
     rows = [{"k": "plan", "batch": 0, "n": 0, "wp": [10.0, 0.0], "ls": [0.0, 0.0], "t": 0.0, "peers": []}]
     rows += [{"k": "obs", "x": k - 0.15, "y": 0.01, "v": 0.1, "t": k + 0.1, "veh": 1, "seq": k} for k in range(1, 10)]
     rows += [{"k": "obs", "x": 5.0, "y": 5.0, "v": 0.1, "t": 5.0, "veh": 2, "seq": 0},  # a peer's: not ours
              {"k": "plan", "batch": 1, "n": 1, "wp": [0.0, 10.0], "ls": [9.9, 0.0], "t": 10.0, "peers": []}]
-    journal.write_text("\n".join(json.dumps(r) for r in rows) + "\n")
     leg = make_leg((0.0, 0.0), (10.0, 0.0), 0.0, 1.0)
     fast = [(float(k), 0.0) for k in range(1, 11)]
-    full = full_stack_decision(tmp_path, 1, 1, leg, np.array([1.0, 0.0]), fast, 0.0)
+    full = full_stack_decision(str(tmp_path), rows, 1, 1, leg, np.array([1.0, 0.0]), fast, 0.0)
     assert full["median_offset_m"] == -0.15 and len(full["along_track_offset_m"]) == 9
     assert full["waypoint"] == [0.0, 10.0] and 134.0 < full["turned_deg"] < 136.0

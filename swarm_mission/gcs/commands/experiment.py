@@ -166,10 +166,7 @@ def _signed_floats(text: str) -> list[float]:
 
 
 def _floats(text: str) -> list[float]:
-    try:
-        values = [float(part) for part in text.split(",") if part.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+    values = _signed_floats(text)
     if not values or min(values) < 0:
         raise argparse.ArgumentTypeError("values must be numbers >= 0")
     return values
@@ -256,9 +253,26 @@ def _perturb_decision(args, robots: int) -> int:
         return 2
     with threadpool_limits(1):
         try:
+            against = None if args.against is None else (args.against, _journal_records(args.against, robot))
             report = decision_sensitivity(args.config, args.seeds[0], robots, robot, k, args.shifts, args.sigmas,
-                                          args.draws, args.overrides, against=args.against)
+                                          args.draws, args.overrides, against=against)
         except (ValueError, OSError) as exc:
             print(f"swarm-mission experiment perturb: {exc}", file=sys.stderr)
             return 2
     return _report(args, report, decision_markdown)
+
+
+def _journal_records(run_dir: str, sysid: int) -> list[dict]:
+    """A full-stack run's agent journal, its records in order (a torn line skipped, as a replay does)."""
+    import json
+
+    from swarm_mission.agent.journal import journal_path
+    from swarm_mission.gcs.run_summary import agent_dir
+
+    rows = []
+    for line in journal_path(agent_dir(Path(run_dir), sysid), sysid).read_text().splitlines():
+        try:
+            rows.append(json.loads(line))
+        except ValueError:
+            continue
+    return rows
