@@ -59,7 +59,7 @@ def test_an_unknown_model_is_a_config_error_naming_the_key():
 @pytest.mark.timeout(30)
 def test_reported_positions_wander_smoothly_around_the_true_one(make_stub, client):
     """A vehicle standing at home reports positions on the 0.5 m circle, 10 Hz reports a few cm apart."""
-    stub = make_stub(vehicles=1, speedup=5.0, overrides=["sitl.gps_noise_m=0.5"])
+    stub = make_stub(vehicles=1, speedup=5.0, overrides=["sitl.gps_noise_m=0.5", "sitl.gps_noise_model=\"wander\""])
     geo = stub.config.geo
     frame = arena_frame(geo.origin_lat, geo.origin_lon, geo.origin_alt)
     c = client(stub.endpoint(1).autopilot_url)
