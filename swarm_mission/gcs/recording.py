@@ -59,12 +59,20 @@ def merge_agent_recordings(run_dir: Path, sysids, config=None, events=(), summar
     out = Path(run_dir) / "mission.rrd"
     try:
         merged = merge_recordings(paths, out, truth=truth, events=events, clock_offsets=clock_offsets(summary),
-                                  clock_reference=(summary or {}).get("clock_reference"), result=summary)
+                                  clock_reference=(summary or {}).get("clock_reference"), result=summary,
+                                  skip_unreadable=True)
     except (ValueError, OSError) as exc:
         return None, f"merging {len(paths)} recordings failed: {exc}"
     missing = len(list(sysids)) - len(paths)
     note = f"merged {merged.inputs} agent recordings ({merged.chunks} chunks)"
+    if merged.lost:  # files a killed agent left: merged as far as they read
+        note += "; damaged: " + "; ".join(f"{_relative(p, run_dir)} ({why})" for p, why in merged.lost.items())
     return out, note + (f"; {missing} agent(s) left none" if missing else "")
+
+
+def _relative(path, run_dir: Path) -> str:
+    path = Path(path)
+    return str(path.relative_to(run_dir)) if path.is_relative_to(run_dir) else str(path)
 
 
 def clock_offsets(summary: dict | None) -> dict[int, float]:

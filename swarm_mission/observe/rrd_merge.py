@@ -25,10 +25,11 @@ from typing import Any, Iterable, Mapping
 
 import pyarrow as pa
 import rerun as rr
-from rerun.chunk import Chunk, LazyChunkStream, RrdReader
+from rerun.chunk import Chunk, LazyChunkStream
 
 from . import rerun_layout as layout
 from .rerun_observer import log_arena, log_events, log_frames, log_truth, open_recording
+from .rrd_files import read_rrd
 
 
 @dataclass(frozen=True)
@@ -40,20 +41,19 @@ class MergedRecording:
     chunks: int  # in the merged recording (after compaction)
     inputs: int
     shifted: dict[int, float] | None = None  # {vehicle: s} added to its mission_time (None: no clock given)
+    lost: dict[str, str] | None = None  # {input: what of it could not be read} (inputs a killed writer left)
 
 
 def recording_identity(path: str | Path) -> tuple[str, str]:
-    """(application id, recording id) of the first recording in ``path``."""
-    stores = RrdReader(path).recordings()
-    if not stores:
-        raise ValueError(f"{path}: no recording in this file")
-    return stores[0].application_id, stores[0].recording_id
+    """(application id, recording id) of the first recording in ``path`` (read as far as it goes)."""
+    content = read_rrd(path)
+    return content.application_id, content.recording_id
 
 
 def merge_recordings(paths: Iterable[str | Path], out_path: str | Path, *, truth: Any = None,
                      blueprint: bool = True, compact: bool = True, events=(),
                      clock_offsets: Mapping[int, float] | None = None, clock_reference: str | None = None,
-                     result: dict | None = None) -> MergedRecording:
+                     result: dict | None = None, skip_unreadable: bool = False) -> MergedRecording:
     """Merge ``paths`` (files of one recording id) into ``out_path``.
 
     ``truth``: the ground-truth field (a ``sitl_stub.world.SignalField``; simulation only) to add
@@ -66,8 +66,11 @@ def merge_recordings(paths: Iterable[str | Path], out_path: str | Path, *, truth
     (``own_clock``). ``clock_reference``: the common reference the offsets come from (summary.json's
     ``clock_reference``), recorded in the ``clock`` property. ``result``: the swarm's figures
     (summary.json's flat fields), replacing each agent's own ``result`` property. Raises
-    ``ValueError`` if the inputs belong to different recordings, the output is one of them, or
-    offsets are given and one file holds several vehicles (one clock per file).
+    ``ValueError`` if an input has nothing readable, the inputs belong to different recordings,
+    the output is one of them, or offsets are given and one file holds several vehicles (one
+    clock per file). A damaged input (cut off, not closed) is merged as far as it reads; the
+    result's ``lost`` says what of it could not be read. ``skip_unreadable``: an input with nothing
+    readable is left out (and named in ``lost``) instead of raising, unless all are.
     """
     paths = [Path(p) for p in paths]
     out_path = Path(out_path)
@@ -75,7 +78,18 @@ def merge_recordings(paths: Iterable[str | Path], out_path: str | Path, *, truth
         raise ValueError("nothing to merge")
     if out_path.resolve() in {p.resolve() for p in paths}:
         raise ValueError(f"{out_path} is also an input: write the merge elsewhere")
-    identities = {recording_identity(p) for p in paths}
+    contents, lost = [], {}
+    for p in paths:  # a damaged input (a killed agent's) as far as it goes
+        try:
+            contents.append(read_rrd(p))
+        except ValueError as exc:
+            if not skip_unreadable:
+                raise
+            lost[str(p)] = str(exc)
+    if not contents:
+        raise ValueError("no input has anything readable: " + "; ".join(lost.values()))
+    paths = [c.path for c in contents]
+    identities = {(c.application_id, c.recording_id) for c in contents}
     if len(identities) != 1:
         raise ValueError("inputs belong to different recordings: " + ", ".join(sorted(f"{a}/{r}" for a, r in identities)))
     (application_id, recording_id), = identities
@@ -83,8 +97,8 @@ def merge_recordings(paths: Iterable[str | Path], out_path: str | Path, *, truth
     offsets = (None if clock_offsets is None and clock_reference is None
                else {int(v): float(s) for v, s in (clock_offsets or {}).items()})
     shifted, own_clock, inputs = (None if offsets is None else {}), set(), []
-    for p in paths:
-        file_chunks = RrdReader(p).stream().to_chunks()
+    for p, content in zip(paths, contents):
+        file_chunks = content.chunks
         if offsets is not None:  # shifted per file, before the files' chunks of one entity are compacted together
             vehicle = file_vehicle(p, file_chunks)
             if vehicle in offsets:
@@ -118,7 +132,9 @@ def merge_recordings(paths: Iterable[str | Path], out_path: str | Path, *, truth
     finally:
         out.flush()
         out.disconnect()
-    return MergedRecording(out_path, application_id, recording_id, vehicles, len(chunks), len(paths), shifted)
+    lost.update({str(c.path): c.lost for c in contents if c.lost})
+    return MergedRecording(out_path, application_id, recording_id, vehicles, len(chunks), len(paths), shifted,
+                           lost or None)
 
 
 def file_vehicle(path: Path, chunks) -> int | None:

@@ -18,6 +18,7 @@ import pyarrow as pa
 from rerun.chunk import RrdReader
 
 from . import rerun_layout as layout
+from .rrd_files import RrdContent, looks_like_rrd, read_rrd
 
 _NS = 1e-9
 
@@ -43,28 +44,29 @@ class Column:
 class Recording:
     """The chunks of ``paths`` (one path or several files of the same recording id)."""
 
-    def __init__(self, paths: str | Path | Iterable[str | Path]):
+    def __init__(self, paths: str | Path | Iterable[str | Path] | None = None, *,
+                 contents: Iterable[RrdContent] = ()):
         if isinstance(paths, (str, Path)):
             paths = [paths]
-        self.paths = [Path(p) for p in paths]
-        if not self.paths:
+        contents = [*(read_rrd(p) for p in paths or ()), *contents]
+        if not contents:
             raise ValueError("no recording files given")
-        self.application_id = self.recording_id = None
+        self.paths = [c.path for c in contents]
+        self.application_id, self.recording_id = contents[0].application_id, contents[0].recording_id
         self.blueprints = 0
+        self.lost: dict[str, str] = {}  # file: what of it could not be read (rrd_files.read_rrd)
         self._batches: dict[str, list[pa.RecordBatch]] = {}
-        for path in self.paths:
-            reader = RrdReader(path)
-            stores = reader.recordings()
-            if not stores:
-                raise ValueError(f"{path}: no recording in this file")
-            store = stores[0]
-            if self.recording_id is None:
-                self.application_id, self.recording_id = store.application_id, store.recording_id
-            elif store.recording_id != self.recording_id:
-                raise ValueError(f"{path}: recording id {store.recording_id!r} is not {self.recording_id!r}")
-            self.blueprints += len(reader.blueprints())
-            for chunk in reader.stream(store=store):
-                self._batches.setdefault(chunk.entity_path, []).append(chunk.to_record_batch())
+        for content in contents:
+            if content.recording_id != self.recording_id:
+                raise ValueError(f"{content.path}: recording id {content.recording_id!r} is not {self.recording_id!r}")
+            self.blueprints += content.blueprints
+            batches = [(chunk.entity_path, chunk.to_record_batch()) for chunk in content.chunks]
+            for entity, batch in batches:
+                self._batches.setdefault(entity, []).append(batch)
+            if content.lost:
+                span = _time_range(batch for _, batch in batches)
+                reach = f"; what was read reaches mission time {span[1]:.1f} s" if span else "; no timed data read"
+                self.lost[str(content.path)] = content.lost + reach
 
     # --- structure ----------------------------------------------------------------------------
 
@@ -126,13 +128,18 @@ class Recording:
 
     def time_range(self) -> tuple[float, float] | None:
         """First and last mission time of any temporal row."""
-        lo, hi = np.inf, -np.inf
-        for batches in self._batches.values():
-            for batch in batches:
-                if layout.MISSION_TIME in batch.schema.names and batch.num_rows:
-                    t = batch.column(layout.MISSION_TIME).cast(pa.int64()).to_numpy(zero_copy_only=False) * _NS
-                    lo, hi = min(lo, float(t.min())), max(hi, float(t.max()))
-        return (lo, hi) if np.isfinite(lo) else None
+        return _time_range(batch for batches in self._batches.values() for batch in batches)
+
+
+def _time_range(batches: Iterable[pa.RecordBatch]) -> tuple[float, float] | None:
+    lo, hi = np.inf, -np.inf
+    for batch in batches:
+        if layout.MISSION_TIME in batch.schema.names and batch.num_rows:
+            t = batch.column(layout.MISSION_TIME).cast(pa.int64()).to_numpy(zero_copy_only=False) * _NS
+            t = t[np.isfinite(t)]
+            if t.size:
+                lo, hi = min(lo, float(t.min())), max(hi, float(t.max()))
+    return (lo, hi) if np.isfinite(lo) else None
 
 
 def _row_ids(batch: pa.RecordBatch) -> list[bytes]:
@@ -205,6 +212,7 @@ class MissionReport:
     mission: dict = field(default_factory=dict)  # the mission property (config, robots, variant, seed)
     result: dict = field(default_factory=dict)  # the fast simulator's result summary, if recorded
     clock: dict = field(default_factory=dict)  # clock_info: the merged recording's common clock
+    lost: dict = field(default_factory=dict)  # {file: what of it could not be read} (damaged files)
     per_vehicle: list[VehicleReport] = field(default_factory=list)
     events: list[Event] = field(default_factory=list)
 
@@ -311,37 +319,58 @@ def mission_report(recording: Recording) -> MissionReport:
         found=first is not None, finder=finder, t_found=first.t if first else None,
         found_position=found_position, has_truth=recording.has(layout.TRUTH_SOURCE),
         blueprints=recording.blueprints, mission=mission, result=result, clock=clock, per_vehicle=per_vehicle,
-        events=events)
+        events=events, lost=dict(recording.lost))
 
 
 def recording_files(path: str | Path) -> list[Path]:
-    """The recording files of ``path``: an ``.rrd`` file, or a run folder's ``mission.rrd``
-    (else every ``*.rrd`` in it: per-agent files of one mission, read together)."""
+    """The recording files of ``path``: an ``.rrd`` file, or a run folder's ``mission.rrd`` (else
+    every ``*.rrd`` in it, else its agents' ``agents/*/agent.rrd``: per-agent files of one
+    mission, read together)."""
     path = Path(path)
     if path.is_dir():
         merged = path / "mission.rrd"
         if merged.is_file():
             return [merged]
-        files = sorted(path.glob("*.rrd"))
+        files = sorted(path.glob("*.rrd")) or agent_files(path)
         if not files:
-            raise FileNotFoundError(f"{path}: no mission.rrd or *.rrd in this folder")
+            raise FileNotFoundError(f"{path}: no mission.rrd, *.rrd or agents/*/agent.rrd in this folder")
         return files
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file or folder")
-    if not is_rrd_file(path):
+    if path.stat().st_size and not looks_like_rrd(path):
         raise ValueError(f"{path}: not a Rerun recording (.rrd); give an .rrd file or a run folder")
     return [path]
 
 
-RRD_MAGIC = b"RRF2"  # the first four bytes of every Rerun 0.2x+ .rrd file
+def agent_files(run_dir: str | Path) -> list[Path]:
+    """The per-agent recordings of a full-stack run folder (``agents/<sysid>/agent.rrd``), by sysid."""
+    found = [p for p in Path(run_dir).glob("agents/*/agent.rrd") if p.is_file()]
+    return sorted(found, key=lambda p: (not p.parent.name.isdigit(),
+                                        int(p.parent.name) if p.parent.name.isdigit() else 0, p.parent.name))
 
 
-def is_rrd_file(path: str | Path) -> bool:
-    try:
-        with open(path, "rb") as handle:
-            return handle.read(4) == RRD_MAGIC
-    except OSError:
-        return False
+@dataclass
+class ReadRecordings:
+    """What ``read_recordings`` made of some files: ``recordings`` (one per recording id, in the
+    order first seen), ``unreadable`` {file: why nothing of it could be read}."""
+
+    recordings: list[Recording]
+    unreadable: dict[str, str]
+
+
+def read_recordings(paths: Iterable[str | Path]) -> ReadRecordings:
+    """Read every file as far as it goes and group the files by recording id (the per-agent files
+    of one mission become one ``Recording``); a file with nothing readable is left out and named."""
+    groups: dict[str | None, list[RrdContent]] = {}
+    unreadable = {}
+    for p in paths:
+        try:
+            content = read_rrd(p)
+        except ValueError as exc:
+            unreadable[str(p)] = str(exc)
+            continue
+        groups.setdefault(content.recording_id, []).append(content)
+    return ReadRecordings([Recording(contents=group) for group in groups.values()], unreadable)
 
 
 def blueprint_views(path: str | Path) -> list[tuple[str, str]]:

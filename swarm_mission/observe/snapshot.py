@@ -51,13 +51,13 @@ def mission_title(report) -> str:
 
 
 def render_mission(paths, out: str | Path, title: str | None = None) -> Path:
-    """Draw the recording(s) ``paths`` to the PNG ``out``; returns its path."""
+    """Draw the recording(s) ``paths`` (or a ``Recording`` read already) to the PNG ``out``; returns its path."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    recording = Recording(paths)
+    recording = paths if isinstance(paths, Recording) else Recording(paths)
     fig, ax = plt.subplots(figsize=(6.4, 6.0))
     field = _static_image(recording, "world/truth/field")
     if field is not None:

@@ -39,3 +39,19 @@ def recording(fastsim_recording):
     from swarm_mission.observe.rrd_reader import Recording
 
     return Recording(fastsim_recording.rrd)
+
+
+@pytest.fixture(scope="session")
+def per_agent(tmp_path_factory, case1_config):
+    """One fast-simulator mission recorded as an agent swarm would: one file per vehicle, one
+    recording id: (folder, [paths], recording id, result)."""
+    from swarm_mission.observe.fanout import FanOutObserver
+    from swarm_mission.observe.rerun_observer import RerunObserver, new_recording_id
+    from swarm_mission.sim.engine import simulate
+
+    folder = tmp_path_factory.mktemp("agents")
+    recording_id = new_recording_id(case1_config.name)
+    observers = [RerunObserver(folder / f"agent{v}.rrd", recording_id=recording_id, vehicles=[v], log_truth=False,
+                               log_wall_time=False) for v in (1, 2, 3)]
+    result = simulate(case1_config, observer=FanOutObserver(*observers), mapping="none")
+    return folder, [o.path for o in observers], recording_id, result

@@ -8,8 +8,7 @@ import pytest
 from rerun.chunk import RrdReader
 
 from swarm_mission.observe import rerun_layout as layout
-from swarm_mission.observe.fanout import FanOutObserver
-from swarm_mission.observe.rerun_observer import RerunObserver, new_recording_id
+from swarm_mission.observe.rerun_observer import RerunObserver
 from swarm_mission.observe.rrd_merge import merge_recordings
 from swarm_mission.observe.rrd_reader import (Recording, blueprint_views, clock_info, clock_offsets, mission_report,
                                              read_events)
@@ -22,19 +21,6 @@ def temporal_rows(path) -> Counter:
         if layout.MISSION_TIME in chunk.timeline_names:
             rows[chunk.entity_path] += chunk.num_rows
     return rows
-
-
-@pytest.fixture(scope="module")
-def per_agent(tmp_path_factory, case1_config):
-    """One fast-simulator mission recorded as an agent swarm would: one file per vehicle, one recording id."""
-    from swarm_mission.sim.engine import simulate
-
-    folder = tmp_path_factory.mktemp("agents")
-    recording_id = new_recording_id(case1_config.name)
-    observers = [RerunObserver(folder / f"agent{v}.rrd", recording_id=recording_id, vehicles=[v], log_truth=False,
-                               log_wall_time=False) for v in (1, 2, 3)]
-    result = simulate(case1_config, observer=FanOutObserver(*observers), mapping="none")
-    return folder, [o.path for o in observers], recording_id, result
 
 
 def test_each_agent_file_holds_its_own_vehicle(per_agent):

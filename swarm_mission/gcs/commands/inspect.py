@@ -11,41 +11,93 @@ from pathlib import Path
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "inspect", help="report what happened in a recorded mission (.rrd)",
-        description="Read a mission recording back with the Rerun SDK and report the vehicles, the duration, "
+        description="Read mission recordings back with the Rerun SDK and report the vehicles, the duration, "
                     "whether and by whom the source was found, samples and decisions per vehicle and the "
-                    "event log. PATH: an .rrd file, or a run folder with mission.rrd (else its per-agent "
-                    "*.rrd files are read together) and optionally summary.json.")
-    parser.add_argument("path", metavar="PATH", help="an .rrd file or a run folder")
-    parser.add_argument("--json", action="store_true", help="print the report as JSON")
+                    "event log. PATH: an .rrd file, or a run folder with mission.rrd (else its *.rrd files, "
+                    "else its agents' agents/*/agent.rrd, read together) and optionally summary.json. "
+                    "Several PATHs: files of one recording id are one mission, each other recording is "
+                    "reported after it. A damaged file (a killed run's: cut off, not closed) is read as far "
+                    "as it goes, with one line on stderr saying what was lost.")
+    parser.add_argument("paths", nargs="+", metavar="PATH", help="an .rrd file or a run folder (one or more)")
+    parser.add_argument("--json", action="store_true",
+                        help="print the report as JSON (a list of reports when there are several recordings)")
     parser.add_argument("--events", type=int, default=40, metavar="N",
                         help="show at most the last N events in the table (default 40; --json has all)")
-    parser.add_argument("--png", metavar="OUT", help="also draw the mission (field, paths, samples, source) to OUT")
+    parser.add_argument("--png", metavar="OUT", help="also draw the mission (field, paths, samples, source) to OUT "
+                                                     "(several recordings: OUT, then OUT-2, OUT-3, ...)")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from swarm_mission.gcs.errors import UserError
-    from swarm_mission.observe.rrd_reader import Recording, mission_report, recording_files
+    from swarm_mission.observe.rrd_reader import mission_report, read_recordings
 
     try:
-        files = recording_files(args.path)
-        report = mission_report(Recording(files))
+        targets = [(Path(p), resolve(p)) for p in args.paths]
     except (FileNotFoundError, ValueError) as exc:
         raise UserError(str(exc)) from None
-    data = report.to_dict()
+    read = read_recordings([f for _, (files, _) in targets for f in files])
+    for folder, (files, fallback) in targets:  # a run folder whose mission.rrd is unreadable: its agents' files
+        if fallback and all(str(f) in read.unreadable for f in files):
+            note = read.unreadable.pop(str(files[0]))
+            print(f"inspect: {note}; reading the agents' files instead", file=sys.stderr)
+            more = read_recordings(fallback)
+            read.recordings += more.recordings
+            read.unreadable.update(more.unreadable)
+    reasons = list(read.unreadable.values())
+    if not read.recordings:  # nothing to report: the last reason is the error line
+        for why in reasons[:-1]:
+            print(f"inspect: {why}", file=sys.stderr)
+        raise UserError(reasons[-1] if reasons else "no recording files given")
+    for why in reasons:
+        print(f"inspect: {why}", file=sys.stderr)
+    reports = []
+    for recording in read.recordings:
+        for path, lost in recording.lost.items():
+            print(f"inspect: warning: {path}: damaged, read as far as it goes: {lost}", file=sys.stderr)
+        data = mission_report(recording).to_dict()
+        summary = summary_of(recording.paths, [folder for folder, _ in targets if folder.is_dir()])
+        if summary is not None:
+            data["summary"] = summary
+        reports.append((recording, data))
     if args.png:
         from swarm_mission.observe.snapshot import render_mission
 
-        print(f"wrote {render_mission(files, args.png)}", file=sys.stderr)
-    summary = Path(args.path) / "summary.json"
-    if summary.is_file():
-        data["summary"] = json.loads(summary.read_text())
+        for i, (recording, _) in enumerate(reports):
+            out = Path(args.png) if i == 0 else Path(args.png).with_stem(f"{Path(args.png).stem}-{i + 1}")
+            print(f"wrote {render_mission(recording, out)}", file=sys.stderr)
     if args.json:
-        json.dump(data, sys.stdout, indent=1)
+        json.dump(reports[0][1] if len(reports) == 1 else [data for _, data in reports], sys.stdout, indent=1)
         print()
         return 0
-    print_report(data, max_events=args.events)
+    for i, (_, data) in enumerate(reports):
+        if i:
+            print()
+        print_report(data, max_events=args.events)
     return 0
+
+
+def resolve(path: str) -> tuple[list[Path], list[Path]]:
+    """(files to read, fallback): a run folder's mission.rrd comes with its agents' files to read
+    if it is unreadable (a merge that never finished)."""
+    from swarm_mission.observe.rrd_reader import agent_files, recording_files
+
+    files = recording_files(path)
+    folder = Path(path)
+    fallback = agent_files(folder) if folder.is_dir() and files == [folder / "mission.rrd"] else []
+    return files, fallback
+
+
+def summary_of(files, folders: list[Path]) -> dict | None:
+    """The summary.json of the run folder (given as a PATH) that holds ``files``, if any."""
+    for folder in folders:
+        summary = folder / "summary.json"
+        if summary.is_file() and all(folder.resolve() in Path(f).resolve().parents for f in files):
+            try:
+                return json.loads(summary.read_text())
+            except (OSError, ValueError):
+                print(f"inspect: {summary}: not readable JSON; left out", file=sys.stderr)
+    return None
 
 
 def print_report(data: dict, *, max_events: int = 40) -> None:
