@@ -59,7 +59,7 @@ def _instance_kwargs(args, config) -> dict:
     """Stub keywords for one SITL-binary-like instance (raises ValueError on bad input)."""
     from swarm_mission.geo import arena_frame
 
-    from .instance import parse_home, read_defaults, serial0_port
+    from .instance import BINARY_PARAM_DEFAULTS, parse_home, read_defaults, serial0_port
 
     instance = 0 if args.instance is None else args.instance
     if not 0 <= instance <= 50:
@@ -75,8 +75,8 @@ def _instance_kwargs(args, config) -> dict:
         geo = config.geo
         x, y, _ = arena_frame(geo.origin_lat, geo.origin_lon, geo.origin_alt).geo_to_arena(home)
         kw["homes"] = [(x, y)]
-    if args.defaults:
-        kw["param_defaults"] = read_defaults(args.defaults)
+    # the binary's own defaults (no frame), then the --defaults files, later ones winning
+    kw["param_defaults"] = {**BINARY_PARAM_DEFAULTS, **(read_defaults(args.defaults) if args.defaults else {})}
     return kw
 
 

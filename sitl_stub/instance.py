@@ -4,7 +4,9 @@ ArduCopter's SITL binary (``arducopter -h``; ArduPilot's Tools/completion/_ap_bi
 options) takes ``-I/--instance N`` (adds 10·N to every port: SERIAL0 is TCP 5760 + 10·N),
 ``--sysid S`` (sets the system id), ``-O/--home lat,lng,alt,yaw``, ``-s/--speedup X`` and
 ``--defaults FILE[,FILE]`` (parameter files, ``NAME VALUE`` or ``NAME,VALUE`` per line, ``#``
-comments). ``sitl-stub`` accepts the same for one vehicle so a launcher written for the binary can
+comments). Without a defaults file that sets ``FRAME_CLASS`` the binary has no frame and refuses
+every ARM ("Arm: Motors: Check frame class and type"); so does the stub in its stead
+(``BINARY_PARAM_DEFAULTS``). ``sitl-stub`` accepts the same for one vehicle so a launcher written for the binary can
 start the stub instead (docs/sitl.md, "Standing in for the SITL binary").
 """
 
@@ -15,6 +17,10 @@ from pathlib import Path
 
 from swarm_mission.geo import GeoPoint
 
+# The binary's own parameter defaults where they differ from the stub's (``vehicle.default_params``):
+# a fresh SITL eeprom has no frame (FRAME_CLASS 0, "undefined"), so it refuses to arm until a
+# defaults file sets one, as ArduPilot's launcher's copter.parm does (FRAME_CLASS 1)
+BINARY_PARAM_DEFAULTS = {"FRAME_CLASS": 0.0}
 SERIAL0_TCP_BASE = 5760  # the binary's SERIAL0 (MAVLink) TCP port for instance 0
 PORTS_PER_INSTANCE = 10
 

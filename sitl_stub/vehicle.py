@@ -41,6 +41,7 @@ FORCE_ARM = 2989.0
 FORCE_DISARM = 21196.0
 RTL_ABS_MIN_CLIMB = 2.5  # m, ArduCopter's RTL_ABS_MIN_CLIMB
 GRAVITY = 9.80665
+FRAME_REFUSAL = "Motors: Check frame class and type"  # ArduCopter's motors check with FRAME_CLASS 0
 LAND_DISARM_DELAY_S = 0.9  # ArduCopter 4.7 SITL: ON_GROUND is reported ~0.9 s before "Disarming motors"
 # ArduPilot 4.7 renamed the system id parameters; the old names still read and set them
 PARAM_ALIASES = {"SYSID_THISMAV": "MAV_SYSID", "SYSID_MYGCS": "MAV_GCS_SYSID"}
@@ -248,6 +249,10 @@ class Vehicle:
             return mav.MAV_RESULT_FAILED
         if self.armed:
             return mav.MAV_RESULT_ACCEPTED
+        frame = self.frame_refusal()
+        if frame is not None:  # a must-run check: no motors to spin, forced or not
+            self._say(mav.MAV_SEVERITY_CRITICAL, "Arm: " + frame)
+            return mav.MAV_RESULT_FAILED
         if not force:
             refusal = self.startup.arm_refusal(self.uptime(now))
             if refusal is not None:  # the firmware's pre-arm checks until its EKF uses GPS
@@ -269,6 +274,11 @@ class Vehicle:
             self.submode, self.target = "hold", list(self.pos)
         self._changed()
         return mav.MAV_RESULT_ACCEPTED
+
+    def frame_refusal(self) -> str | None:
+        """ArduCopter's motors check: with FRAME_CLASS 0 (undefined: the SITL binary's own default,
+        before a defaults file sets it) the motors never initialise and every ARM is refused."""
+        return FRAME_REFUSAL if self.p("FRAME_CLASS") == 0 else None
 
     def disarm(self, force: bool, now: float, reason: str = "") -> int:
         if not self.armed:
@@ -482,9 +492,9 @@ class Vehicle:
             self._say(mav.MAV_SEVERITY_INFO, text)
         if not self.armed and su.booted(after) and after >= self.next_prearm_report:
             self.next_prearm_report = after + PREARM_REPORT_PERIOD_S
-            refusal = su.arm_refusal(after)
+            refusal = self.frame_refusal() or su.arm_refusal(after)
             if refusal is not None:  # ArduPilot repeats the failing pre-arm check to the GCS
-                self._say(mav.MAV_SEVERITY_CRITICAL, "PreArm: " + refusal.split(": ", 1)[1])
+                self._say(mav.MAV_SEVERITY_CRITICAL, "PreArm: " + refusal.removeprefix("Arm: "))
 
     def _limits(self) -> tuple[float, float, float, float]:
         v_h = self.p("WPNAV_SPEED") / 100.0

@@ -5,8 +5,10 @@ Instead of one ``sitl-stub`` process, the orchestrator gets (docs/sitl.md "ArduP
 - N instances of the SITL binary (``sitl.ardupilot_bin``), vehicle ``s`` as ``-I i --sysid s``
   with its own working directory ``OUT/ardupilot/vehicle-s`` (eeprom.bin, logs), ``--home`` at
   the stub's home for that vehicle (``sitl_stub.server.homes_for``: the same spread around the
-  arena start), ``--speedup``, ``--model`` and ``--defaults`` = ``sitl.ardupilot_defaults`` plus a
-  generated file with the parameters the mission needs (``mission_params``);
+  arena start), ``--speedup``, ``--model`` and ``--defaults`` = the vehicle's defaults
+  (``ardupilot_params.resolve_defaults``: ``sitl.ardupilot_defaults``, else the launcher's
+  ``copter.parm`` from the binary's source tree, else what the model needs to arm, generated)
+  plus a generated file with the parameters the mission needs (``mission_params``);
 - one payload relay (``python -m sitl_stub.relay``) in front of them with the stub's UDP layout:
   the agents, the ground watcher and the control interface's ``ping``/``stats`` work unchanged.
 
@@ -22,6 +24,8 @@ import time
 from pathlib import Path
 
 from swarm_mission.geo import arena_frame
+
+from .ardupilot_params import DefaultsError, DefaultsPlan, resolve_defaults
 
 RELAY = "relay"
 AUTOPILOT_PREFIX = "ardupilot-"  # the binaries' process names: ardupilot-<sysid>
@@ -41,6 +45,17 @@ def mission_params(config) -> dict[str, float]:
     return {"WPNAV_SPEED": round(config.mission.speed * 100.0, 1), "RTL_ALT": round(sitl.rtl_alt_m * 100.0),
             "LAND_SPEED": round(sitl.land_speed_m_s * 100.0), "DISARM_DELAY": round(sitl.disarm_delay_s),
             "FS_GCS_ENABLE": 0}
+
+
+def parm_text(config, plan: DefaultsPlan) -> str:
+    """The generated ``mission.parm``: the mission's parameters, and what the model needs to arm
+    when no defaults file sets a frame (``DefaultsPlan.arming_params``)."""
+    lines = ["# swarm-mission: the parameters the mission needs (gcs/ardupilot_backend.py)\n"]
+    lines += [f"{k} {v:g}\n" for k, v in mission_params(config).items()]
+    if plan.arming_params:
+        lines.append(f"# what the model {config.sitl.ardupilot_model!r} needs to arm (no defaults file set a frame)\n")
+        lines += [f"{k} {v:g}\n" for k, v in plan.arming_params.items()]
+    return "".join(lines)
 
 
 def home_args(config, n: int) -> list[str]:
@@ -97,15 +112,19 @@ def start(mission, timeout_s: float = 30.0) -> str:
     path = Path(binary).expanduser()
     if not path.is_file():
         raise BackendError(f"--ardupilot-bin {binary}: no such file")
+    try:  # before anything is launched: a frame the firmware would refuse is the user's to fix
+        plan = resolve_defaults(path.resolve(), config.sitl.ardupilot_model, config.sitl.ardupilot_defaults)
+    except DefaultsError as exc:
+        raise BackendError(str(exc)) from None
+    mission.notes.append(plan.describe())
     instances = free_instances(n)
-    extra = [str(Path(f).expanduser().resolve()) for f in config.sitl.ardupilot_defaults.split(",") if f]
+    extra = [str(f) for f in plan.files]
     root = mission.run_dir / "ardupilot"
     for sysid, instance, home in zip(mission.sysids, instances, home_args(config, n)):
         cwd = root / f"vehicle-{sysid}"
         cwd.mkdir(parents=True, exist_ok=True)
         parm = cwd / "mission.parm"
-        parm.write_text("# swarm-mission: the parameters the mission needs (gcs/ardupilot_backend.py)\n"
-                        + "".join(f"{k} {v:g}\n" for k, v in mission_params(config).items()))
+        parm.write_text(parm_text(config, plan))
         argv = binary_argv(config, str(path.resolve()), sysid, instance, home, mission.speedup, extra + [str(parm)])
         mission.procs.start(f"{AUTOPILOT_PREFIX}{sysid}", argv, env=mission._env(), cwd=str(cwd),
                             preexec=_preexec(mission))

@@ -16,7 +16,9 @@ import pytest
 from gcs_helpers import ROOT
 from sitl_stub.payload import PayloadSensor
 from swarm_mission.config import load_config
-from swarm_mission.gcs.ardupilot_backend import binary_argv, home_args, mission_params
+from swarm_mission.gcs.ardupilot_backend import binary_argv, home_args, mission_params, parm_text
+from swarm_mission.gcs.ardupilot_params import DefaultsError, frame_for_model, resolve_defaults
+from sitl_stub.instance import parse_defaults
 from swarm_mission.gcs.orchestrator import CLI
 from swarm_mission.geo import arena_frame
 
@@ -31,6 +33,82 @@ def test_binary_command_line_and_homes():
     assert argv == ["/bin/arducopter", "--model", "quad", "-I", "1", "--sysid", "2", "--home", homes[1],
                     "--speedup", "5", "--defaults", "a.parm,b.parm"]
     assert mission_params(config)["WPNAV_SPEED"] == pytest.approx(config.mission.speed * 100)
+
+
+def source_tree(root: Path, frames: dict[str, str]) -> Path:
+    """An ArduPilot source tree as the launcher sees it: the binary at build/sitl/bin/arducopter and
+    Tools/autotest/default_params/<name>.parm with the given texts; returns the binary's path."""
+    binary = root / "build" / "sitl" / "bin" / "arducopter"
+    binary.parent.mkdir(parents=True)
+    binary.write_text("#!/bin/sh\n")
+    params = root / "Tools" / "autotest" / "default_params"
+    params.mkdir(parents=True)
+    for name, text in frames.items():
+        (params / f"{name}.parm").write_text(text)
+    return binary
+
+
+def test_defaults_are_found_as_the_launcher_finds_them(tmp_path):
+    """The binary's source tree's copter.parm (and the frame's own file for other models), as
+    ArduPilot's launcher passes them; mission.parm then adds no frame of its own."""
+    binary = source_tree(tmp_path, {"copter": "FRAME_CLASS 1\nFRAME_TYPE 0\nRC1_MIN 1000\n",
+                                    "copter-hexa": "FRAME_CLASS 2\n"})
+    quad = resolve_defaults(binary, "quad", "")
+    assert quad.files == [tmp_path / "Tools/autotest/default_params/copter.parm"] and quad.frame == (1, 0)
+    assert not quad.arming_params and "copter.parm" in quad.describe() and "source tree" in quad.describe()
+    hexa = resolve_defaults(binary, "hexa", "")
+    assert [f.name for f in hexa.files] == ["copter.parm", "copter-hexa.parm"] and hexa.frame == (2, 0)
+    config = load_config(ROOT / "configs" / "case1.toml")
+    assert "FRAME_CLASS" not in parse_defaults(parm_text(config, quad))
+
+
+def test_with_only_the_binary_the_generated_defaults_carry_the_models_frame(tmp_path):
+    binary = tmp_path / "arducopter"  # not in a build tree: nothing to find
+    binary.write_text("#!/bin/sh\n")
+    plan = resolve_defaults(binary, "quad", "")
+    assert plan.files == [] and plan.frame == (1, 0) and "no copter.parm beside the binary" in plan.describe()
+    config = load_config(ROOT / "configs" / "case1.toml")
+    params = parse_defaults(parm_text(config, plan))
+    assert params["FRAME_CLASS"] == 1 and params["FRAME_TYPE"] == 0 and params["WPNAV_SPEED"] > 0
+    assert params["INS_ACCOFFS_X"] != 0  # the simulated IMU counts as calibrated
+    assert frame_for_model("X") == (1, 1) and frame_for_model("hexa") == (2, 0) and frame_for_model("octa")[0] == 3
+    assert frame_for_model("quad:custom.json") == (1, 0) and frame_for_model("heli") is None
+    with pytest.raises(DefaultsError, match="sitl.ardupilot_model = 'heli'"):
+        resolve_defaults(binary, "heli", "")
+    # an empty tree file (no frame) falls back to the model's frame, generated
+    tree = source_tree(tmp_path / "src", {"copter": "RC1_MIN 1000\n"})
+    fallback = resolve_defaults(tree, "x", "")
+    assert fallback.files and fallback.arming_params["FRAME_TYPE"] == 1
+
+
+def test_given_defaults_are_used_as_they_are_and_must_set_a_frame(tmp_path):
+    binary = source_tree(tmp_path, {"copter": "FRAME_CLASS 1\nFRAME_TYPE 0\n"})
+    mine = tmp_path / "mine.parm"
+    mine.write_text("FRAME_CLASS 1\nFRAME_TYPE 1\n")
+    plan = resolve_defaults(binary, "quad", str(mine))
+    assert plan.files == [mine.resolve()] and plan.frame == (1, 1) and "sitl.ardupilot_defaults" in plan.describe()
+    for text in ("RC1_MIN 1000\n", "FRAME_CLASS 0\nFRAME_TYPE 1\n"):
+        mine.write_text(text)
+        with pytest.raises(DefaultsError, match="sets no FRAME_CLASS"):
+            resolve_defaults(binary, "quad", str(mine))
+    with pytest.raises(DefaultsError, match="sitl.ardupilot_defaults: .*missing.parm"):
+        resolve_defaults(binary, "quad", str(tmp_path / "missing.parm"))
+
+
+@pytest.mark.integration
+@pytest.mark.timeout(60)
+def test_defaults_without_a_frame_stop_the_run_in_one_line_before_any_launch(tmp_path):
+    out = tmp_path / "run"
+    parm = tmp_path / "no-frame.parm"
+    parm.write_text("WPNAV_SPEED 100\n")
+    argv = [sys.executable, *CLI, "sim", "configs/case1.toml", "--vehicles", "2", "--out", str(out), "--ground", "",
+            "--no-display", "--autopilot", "ardupilot", "--ardupilot-bin", str(FAKE_BIN),
+            "--set", f"sitl.ardupilot_defaults={parm}"]
+    proc = subprocess.run(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, timeout=50)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    errors = proc.stderr.strip().splitlines()
+    assert len(errors) == 1 and "sets no FRAME_CLASS" in errors[0] and "Traceback" not in proc.stderr, proc.stderr
+    assert not (out / "ardupilot").exists() and not (out / "logs").exists()  # nothing was launched
 
 
 def test_payload_sensor_reads_the_field_and_detects_an_entry_between_reports():
@@ -64,7 +142,11 @@ def test_sim_with_the_ardupilot_backend_and_the_stub_standing_in(tmp_path):
     assert s["ended_by"] == "every agent finished" and not s["crashed_agents"], proc.stdout
     assert s["lockstep"]["enabled"] is False and (out / "mission.rrd").stat().st_size > 0
     for sysid in (1, 2):  # each instance got its own working dir, instance and generated defaults
-        assert (out / "ardupilot" / f"vehicle-{sysid}" / "mission.parm").read_text().count("WPNAV_SPEED") == 1
+        parm = parse_defaults((out / "ardupilot" / f"vehicle-{sysid}" / "mission.parm").read_text())
+        # no copter.parm beside the stand-in: the model's frame is generated (the stand-in refuses to arm without)
+        assert parm["WPNAV_SPEED"] > 0 and parm["FRAME_CLASS"] == 1, parm
+    assert any(n.startswith("ArduPilot defaults: mission.parm") for n in s["notes"]), s["notes"]
+    assert not [r for v in s["per_vehicle"] for r in (v["arming"] or {}).get("reasons", []) if "Motors" in r]
     # the stand-in has no payload sensor: every observation came from the relay's SIGNAL readings
     assert all(v["observations"] > 0 for v in s["per_vehicle"])
     stats = json.loads((out / "logs" / "relay.log").read_text().split("relay stats: ", 1)[1].splitlines()[0])

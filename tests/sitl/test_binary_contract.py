@@ -47,7 +47,7 @@ def test_sitl_stub_serves_one_binary_like_instance_on_tcp(tmp_path):
     instance = random.randrange(20, 50)
     port = serial0_port(instance)
     parm = tmp_path / "copter.parm"
-    parm.write_text("WPNAV_SPEED 250\nRTL_ALT 400\n")
+    parm.write_text("FRAME_CLASS 1\nFRAME_TYPE 0\nWPNAV_SPEED 250\nRTL_ALT 400\n")
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     argv = [sys.executable, "-m", "sitl_stub.cli", "-I", str(instance), "--sysid", "3", "--home=-35.36320,149.16530,584,0",
             "--speedup", "5", "--defaults", str(parm), "--base-port", str(random.randrange(20000, 59000, 100)),
@@ -85,7 +85,38 @@ def test_sitl_stub_serves_one_binary_like_instance_on_tcp(tmp_path):
 
 
 @pytest.mark.timeout(60)
-def test_agent_link_arms_over_the_binarys_tcp_port():
+def test_without_a_frame_in_its_defaults_the_binary_like_stub_refuses_to_arm(tmp_path):
+    """The binary's own FRAME_CLASS is 0: with defaults that set no frame every ARM is refused, after
+    the start-up too, with the firmware's reason, as the real binary does (its launcher's copter.parm
+    sets FRAME_CLASS 1); a forced ARM too."""
+    instance = random.randrange(20, 50)
+    port = serial0_port(instance)
+    parm = tmp_path / "no-frame.parm"
+    parm.write_text("WPNAV_SPEED 250\n")
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    argv = [sys.executable, "-m", "sitl_stub.cli", "-I", str(instance), "--sysid", "2", "--speedup", "5",
+            "--defaults", str(parm), "--base-port", str(random.randrange(20000, 59000, 100)), "--ground", "",
+            "--set", "sitl.ekf_ready_s=0"]
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
+    try:
+        proc.stdout.readline()  # bound
+        conn = mavutil.mavlink_connection(f"tcp:127.0.0.1:{port}", source_system=255, source_component=190)
+        assert conn.recv_match(type="HEARTBEAT", blocking=True, timeout=5) is not None
+        conn.mav.param_request_read_send(2, 1, b"FRAME_CLASS", -1)
+        p = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=3)
+        assert p is not None and p.param_value == 0.0
+        for force in (0.0, 2989.0):
+            assert command(conn, 2, M.MAV_CMD_COMPONENT_ARM_DISARM, 1, force).result == M.MAV_RESULT_FAILED
+            said = [m.text for m in iter(lambda: conn.recv_match(type="STATUSTEXT", blocking=True, timeout=0.5), None)]
+            assert "Arm: Motors: Check frame class and type" in said, said
+        conn.close()
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(10) == 0
+
+
+@pytest.mark.timeout(60)
+def test_agent_link_arms_over_the_binarys_tcp_port(tmp_path):
     """The agent's AutopilotLink over TCP (pymavlink ``tcp:``), as against the real binary: waits for
     "ArduPilot Ready"; an ARM during the start-up is refused with the firmware's reason (a STATUSTEXT);
     an attempt that waits for EKF_STATUS_REPORT's position estimate is accepted once it is there."""
@@ -96,8 +127,10 @@ def test_agent_link_arms_over_the_binarys_tcp_port():
 
     instance = random.randrange(20, 50)
     env = dict(os.environ, PYTHONPATH=str(ROOT))
+    frame = tmp_path / "frame.parm"  # what the launcher's copter.parm sets: the binary's own FRAME_CLASS is 0
+    frame.write_text("FRAME_CLASS 1\nFRAME_TYPE 0\n")
     proc = subprocess.Popen([sys.executable, "-m", "sitl_stub.cli", "-I", str(instance), "--sysid", "2",
-                             "--speedup", "5", "--base-port", str(random.randrange(20000, 59000, 100)), "--ground", "",
+                             "--defaults", str(frame), "--speedup", "5", "--base-port", str(random.randrange(20000, 59000, 100)), "--ground", "",
                              "--set", "sitl.ekf_ready_s=4"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
 

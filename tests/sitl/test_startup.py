@@ -61,6 +61,19 @@ def test_vehicle_refuses_arm_until_ekf_ready_and_reverts_an_early_mode():
     assert v.system_status == M.MAV_STATE_STANDBY  # armed on the ground: STANDBY, as 4.7 reports
 
 
+def test_a_vehicle_without_a_frame_refuses_every_arm_as_the_firmware_does():
+    """FRAME_CLASS 0 (the SITL binary's own default): ARM refused, forced or not, after the start-up
+    too, with ArduCopter's motors check; the pre-arm report repeats it; a frame set lets it arm."""
+    v = V.Vehicle(1, (0.0, 0.0), FRAME, SitlSection(ekf_ready_s=1.0))
+    assert v.param_set("FRAME_CLASS", 0.0)
+    v.step(2.0)  # past the EKF's start-up
+    assert "PreArm: Motors: Check frame class and type" in texts(v)
+    for force in (False, True):
+        assert v.arm(force, 2.0) == M.MAV_RESULT_FAILED and texts(v) == ["Arm: Motors: Check frame class and type"]
+    assert not v.armed
+    assert v.param_set("FRAME_CLASS", 1.0) and v.arm(False, 2.0) == M.MAV_RESULT_ACCEPTED
+
+
 def test_boot_clock_offset_counts_towards_the_ekf():
     v = V.Vehicle(3, (0.0, 0.0), FRAME, SitlSection(ekf_ready_s=10.0), boot_offset_s=8.0)
     v.step(1.0)
