@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 from pymavlink import mavutil
 
+from swarm_mission.agent.arming import arm_refusal_reason
 from swarm_mission.geo import GeoPoint
 
 mav = mavutil.mavlink
@@ -77,6 +78,7 @@ class VehicleView:
     voltage: float | None = None
     mission_state: str | None = None  # from the agent's MSTATE, when it reaches the ground
     last_text: str | None = None  # latest STATUSTEXT
+    arm_refusal: str | None = None  # the check named by its latest "Arm: ..." / "PreArm: ..." STATUSTEXT
     detector: int | None = None  # the source detector's latest reading (SRC_DET)
     signal: float | None = None
     detected_at_boot_s: float | None = None  # vehicle clock of the first detector reading of 1
@@ -203,6 +205,7 @@ class Fleet:
         view = self._view(msg)
         if view is not None:
             view.last_text = _text(msg.text)
+            view.arm_refusal = arm_refusal_reason(view.last_text) or view.arm_refusal
 
     def _command_ack(self, msg, now: float) -> None:
         view = self._view(msg)

@@ -482,7 +482,7 @@ class Mission:
                 agent = f"[red]CRASHED ({rc})[/red]"
             state = view.mission_state if view and view.mission_state else tail.state_label()
             if state == "preflight" and child is not None and rc is None:
-                state = self._preflight_hint(s, bool(view and view.armed))
+                state = preflight_phase(self._heard_from_agent(s), view)
             rows.append({"sysid": s, "agent": agent, "sim_s": self.sim_of(s, view.boot_s) if view else None,
                          "state": state,
                          "mode": view.mode if view else "?", "armed": bool(view and view.armed),
@@ -493,13 +493,11 @@ class Mission:
                          "samples_own": tail.own_samples, "samples_peer": tail.peer_samples})
         return rows
 
-    def _preflight_hint(self, sysid: int, armed: bool) -> str:
-        """What a vehicle still in preflight waits for: its agent to come up and connect (the stub
-        has heard nothing from it on the autopilot link yet), or, connected, arming and takeoff."""
-        heard = (self.link_counts.get(str(sysid)) or self.link_counts.get(sysid) or {}).get("ap_rx", 0)
-        if not heard:
-            return "preflight: agent starting, not connected yet"
-        return "preflight: connected, taking off" if armed else "preflight: connected, arming"
+    def _heard_from_agent(self, sysid: int) -> bool:
+        """Whether the autopilot side has heard the vehicle's agent on its autopilot link: the
+        stub's ``ap_rx``, the payload relay's ``to_autopilot`` (the ArduPilot backend)."""
+        counts = self.link_counts.get(str(sysid)) or self.link_counts.get(sysid) or {}
+        return bool(counts.get("ap_rx") or counts.get("to_autopilot"))
 
     def sim_of(self, sysid: int, boot_s: float | None) -> float | None:
         """A vehicle's boot-clock stamp on the stub's sim clock (each vehicle booted boot_offset_s
@@ -516,6 +514,26 @@ class Mission:
         started = [t.mission_start_ms / 1000.0 - self.boot_offsets.get(s, 0.0)
                    for s, t in self.tails.items() if t.mission_start_ms is not None]
         return sim_s - min(started) if started else None
+
+
+TAKING_OFF_ALT_M = 0.5  # armed and this high above home: the climb has begun
+
+
+def preflight_phase(heard: bool, view) -> str:
+    """What a vehicle still in preflight is doing, from what the ground knows: its agent not yet
+    heard on the autopilot link; connected, waiting for the autopilot (booting, or with the
+    firmware's last reason for refusing ARM); armed; taking off. ``view``: its VehicleView or None."""
+    if not heard:
+        return "preflight: agent starting, not connected yet"
+    if view is None or not view.armed:
+        if view is not None and view.arm_refusal:
+            return f"preflight: connected, waiting for the autopilot ({view.arm_refusal})"
+        if view is not None and view.system_status in (0, 1):  # MAV_STATE_UNINIT / BOOT
+            return "preflight: connected, waiting for the autopilot (booting)"
+        return "preflight: connected"
+    if view.alt_rel is not None and view.alt_rel >= TAKING_OFF_ALT_M:
+        return "preflight: armed, taking off"
+    return "preflight: armed"
 
 
 def _raise_interrupt(signum, frame):

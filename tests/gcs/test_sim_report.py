@@ -5,7 +5,9 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 from swarm_mission.gcs.commands.sim import _EventLines, _report
-from swarm_mission.gcs.orchestrator import Mission
+from swarm_mission.gcs.groundlink import Fleet
+from swarm_mission.gcs.orchestrator import Mission, preflight_phase
+from swarm_mission.geo import arena_frame
 
 
 class StandIn:
@@ -38,7 +40,7 @@ def test_events_of_one_poll_are_stamped_when_they_happened_and_in_that_order(cap
     m = StandIn()
     m.rows = [row(1, "preflight", "STABILIZE", 2.0, armed=False)]
     lines(m)
-    assert capsys.readouterr().out.strip() == "[sim   2.0 s] vehicle 1: preflight / STABILIZE"  # before the start
+    assert capsys.readouterr().out.strip() == "[sim     2.0 s] vehicle 1: preflight / STABILIZE"  # before the start
     m.start, m.sim_time = 10.0, 60.0
     # the poll sees vehicle 1 returning (at sim 55.3) and the detection that caused it (sim 54.9),
     # stamped on vehicle 4's own boot clock: it booted 2.4 s before the stub's t = 0
@@ -47,7 +49,42 @@ def test_events_of_one_poll_are_stamped_when_they_happened_and_in_that_order(cap
     m.fleet.first_detection = (4, 57.3)
     lines(m)
     out = capsys.readouterr().out.strip().splitlines()
-    assert out == ["[     44.9 s] vehicle 4's detector sees the source", "[     45.3 s] vehicle 1: returning / RTL armed"]
+    # after the start each stamp says it is mission time (a bare number would not say which clock)
+    assert out == ["[mission    44.9 s] vehicle 4's detector sees the source",
+                   "[mission    45.3 s] vehicle 1: returning / RTL armed"]
+
+
+def test_preflight_phases_say_what_the_vehicle_waits_for():
+    """Connected, waiting for the autopilot with the firmware's last reason, armed, taking off; the
+    agent is "connected" once the autopilot side heard it (the stub's ap_rx, the relay's to_autopilot)."""
+    from pymavlink.dialects.v20 import ardupilotmega as M
+
+    fleet = Fleet(arena_frame(47.0, 8.0, 400.0))
+    mav = M.MAVLink(None, srcSystem=1, srcComponent=1)
+
+    def sent(packed: bytes):  # a message as the ground link receives it: packed by vehicle 1, decoded
+        return mav.decode(bytearray(packed))
+
+    assert preflight_phase(False, None) == "preflight: agent starting, not connected yet"
+    assert preflight_phase(True, None) == "preflight: connected"
+    fleet.ingest(sent(mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, M.MAV_STATE_BOOT).pack(mav)))
+    view = fleet.vehicles[1]
+    assert preflight_phase(True, view) == "preflight: connected, waiting for the autopilot (booting)"
+    for text in (b"Arm: Motors: Check frame class and type", b"EKF3 IMU0 is using GPS"):  # the last reason stays
+        fleet.ingest(sent(mav.statustext_encode(M.MAV_SEVERITY_CRITICAL, text).pack(mav)))
+    assert preflight_phase(True, view) == "preflight: connected, waiting for the autopilot (Motors: Check frame class and type)"
+    fleet.ingest(sent(mav.statustext_encode(M.MAV_SEVERITY_CRITICAL, b"PreArm: Need Position Estimate").pack(mav)))
+    assert preflight_phase(True, view).endswith("(Need Position Estimate)")
+    view.armed, view.alt_rel = True, 0.0
+    assert preflight_phase(True, view) == "preflight: armed"
+    view.alt_rel = 1.2
+    assert preflight_phase(True, view) == "preflight: armed, taking off"
+
+
+def test_the_relays_counters_say_the_agent_is_connected():
+    m = Mission.__new__(Mission)
+    m.link_counts = {"1": {"to_autopilot": 3, "from_autopilot": 10}, "2": {"ap_rx": 0}}
+    assert m._heard_from_agent(1) and not m._heard_from_agent(2) and not m._heard_from_agent(3)
 
 
 def summary(**kw):

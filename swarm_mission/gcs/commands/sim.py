@@ -159,10 +159,11 @@ class _EventLines:
 
 
 def event_stamp(mission, sim_s: float | None) -> str:
-    """``[   12.3 s]`` in mission time (from the swarm's start), ``[sim   4.1 s]`` before it."""
+    """Each stamp names its clock: ``[mission   12.3 s]`` from the swarm's start (as t_found), the
+    sim clock ``[sim   4.1 s]`` before it."""
     sim_s = mission.sim_time if sim_s is None else sim_s
     t = mission.mission_time_at(sim_s)
-    return f"[sim {sim_s:5.1f} s]" if t is None or t < 0 else f"[{t:9.1f} s]"
+    return f"[sim {sim_s:7.1f} s]" if t is None or t < 0 else f"[mission {t:7.1f} s]"
 
 
 def _report(s: dict, mission) -> None:
