@@ -41,6 +41,7 @@ class JournalState:
     observations: list[Observation] = field(default_factory=list)
     peer_plans: dict[int, tuple[PeerPlan, float]] = field(default_factory=dict)  # vehicle -> (plan, received)
     decisions: int = 0  # plans made (the next decision index)
+    plan_times: list[float] = field(default_factory=list)  # mission time of each plan, s (journal order)
     last_waypoint: tuple[float, float] | None = None
     last_batch: int | None = None
     sent_through_seq: int = -1  # own samples up to this seq were broadcast
@@ -89,6 +90,8 @@ def _apply(state: JournalState, r: dict) -> None:
         state.peer_plans[plan.vehicle] = (plan, float(r["rx"]))
     elif kind == "plan":
         state.decisions = max(state.decisions, int(r["n"]) + 1)
+        if r.get("t") is not None:
+            state.plan_times.append(float(r["t"]))
         state.last_waypoint = _point(r["wp"])
         state.last_batch = int(r["batch"])
     elif kind == "sent":

@@ -26,6 +26,8 @@ import numpy as np
 from swarm_mission.observe.rerun_layout import T_FOUND_DEFINITION
 from swarm_mission.sim.metrics import mapping_error, median, percentile, relative_completion_time
 
+from .planning_hover import swarm_hover, vehicle_hover
+
 GRID_SIZE = 100  # the fast simulator's δ grid (sim.engine.GRID_SIZE)
 
 # the fast simulator's flat fields, in its order (sim.result.MissionResult.SUMMARY_KEYS)
@@ -157,6 +159,9 @@ def build_summary(config, run_dir: Path, sysids, exit_codes: dict, crashed: dict
     from sitl_stub.world import SignalField
 
     grid, truth = SignalField(config.world).grid(GRID_SIZE)
+    # without lockstep each decision's planning wall time × the speedup is hover (planning_hover.py)
+    lockstep = bool((extra.get("lockstep") or {}).get("enabled", config.sitl.lockstep))
+    speedup = float(extra.get("speedup") or config.sitl.speedup)
     vehicles, rmses, planning, planning_cpu, finds = [], [], [], [], []
     ref_starts: dict[int, float] = {}  # per vehicle: its mission start on the common reference, s
     read = {}
@@ -181,6 +186,7 @@ def build_summary(config, run_dir: Path, sysids, exit_codes: dict, crashed: dict
         entry["leg_speed"] = (summary or {}).get("leg_speed") or None
         entry["arming"] = (summary or {}).get("arming") or None
         entry["sequence"] = (summary or {}).get("sequence") or None  # the decision sequence's waits
+        entry["planning_hover"] = None if lockstep else vehicle_hover(entry["planning_ms"], state.plan_times, speedup)
         if not entry["found"] and state.ending and "found" in str(state.ending.get("reason", "")):
             entry["found"] = True
         vehicles.append(entry)
@@ -241,6 +247,7 @@ def build_summary(config, run_dir: Path, sysids, exit_codes: dict, crashed: dict
         "clock_reference": reference,
         "leg_speed": leg_speed_summary(config, vehicles),
         "sequence": sequence_summary(vehicles),
+        "planning_hover": swarm_hover({v["sysid"]: v["planning_hover"] for v in vehicles}, speedup, lockstep),
         # how far apart the agents' own mission starts were (0 in the fast simulator; the start
         # barrier, agent.start_barrier_s, keeps it near the radio latency)
         "mission_start_spread_s": (max(mission_starts) - swarm_start) if mission_starts else None,

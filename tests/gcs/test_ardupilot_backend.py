@@ -155,6 +155,13 @@ def test_sim_with_the_ardupilot_backend_and_the_stub_standing_in(tmp_path):
     assert all(link["delivered"] > 0 for link in s["radio"].values()) and len(s["radio"]) == 2
     # commands pass the relay: the agents' DO_CHANGE_SPEED holds the legs at V; one mission clock
     assert s["leg_speed"]["median_vs_v"] == pytest.approx(1.0, abs=0.1) and s["clock_reference"] == "SYSTEM_TIME"
+    # no lockstep: each vehicle's planning hover, in sim seconds (planning wall time x speedup) and as a share
+    assert s["planning_hover"]["lockstep"] is False and s["planning_hover"]["speedup"] == 10.0
+    for v in s["per_vehicle"]:
+        h = v["planning_hover"]
+        assert h["decisions"] == len(v["planning_ms"]) and h["legs_timed"] >= 1, h
+        assert h["hover_sim_s_mean"] == pytest.approx(np.mean(v["planning_ms"]) / 1000 * 10.0)
+        assert 0 < h["share_of_leg_time"] < 1 and h["leg_time_sim_s_mean"] > h["hover_sim_s_mean"]
     if s["found"]:
         assert s["t_found"] > 0 and s["finder"] in (1, 2)
 

@@ -134,6 +134,10 @@ def print_report(data: dict, *, max_events: int = 40) -> None:
         ("planning_ms_median", "planning median", ".1f", " ms")) if result.get(key) is not None]
     if metrics:
         console.print("; ".join(metrics) + ("  (the swarm's, as summary.json)" if "finder" in result else ""))
+    from swarm_mission.gcs.planning_hover import hover_lines
+
+    for line in hover_lines(data.get("summary")):  # without lockstep: what planning cost in flight time
+        console.print(line)
 
     table = Table(title="vehicles")
     for column in ("vehicle", "samples", "decisions", "GP images", "path points", "final position"):

@@ -178,6 +178,9 @@ def _report(s: dict, mission) -> None:
             if ls.get("enabled") else " (no lockstep)")
     print(f"sim: {found}; delta={rmse}; decisions={s['decisions']}; wall {s['wall_s']:.1f} s, "
           f"real-time factor {rtf} of {s['speedup']:g}x{held}; ended: {s['ended_by']}")
+    hover = (s.get("planning_hover") or {}).get("warning")
+    if hover:
+        print(f"sim: warning: {hover}")
     forced = (ls.get("released_vehicle_dead") or 0) + (ls.get("released_silent") or 0)
     if forced:
         print(f"  lockstep: {forced} holds released without the agent's word "
