@@ -72,7 +72,7 @@ class SharingRules:
             if not self.summary.found:
                 self.summary.found, self.summary.found_by = True, event.sender
                 self.summary.t_found, self.summary.found_position = event.stamp, event.position
-                self._observe("on_found", event.sender, event.stamp, event.position)
+                self._observe("on_found", event.sender, event.stamp, event.position, now)  # heard at ours
             self._step(sm.PeerFoundReceived(event.sender, event.position))
 
     # ===================================================================== broadcasts

@@ -30,8 +30,10 @@ class MissionObserver(Protocol):
         """A broadcast's fate at one receiver: outcome is 'delivered' (at ``t``), 'lost' or
         'out_of_range' (decided at send time ``t``)."""
 
-    def on_found(self, robot: int, t: float, position: Any) -> None:
-        """``robot`` came within ε of the source at ``t`` (the mission ends)."""
+    def on_found(self, robot: int, t: float, position: Any, heard_at: float | None = None) -> None:
+        """``robot`` came within ε of the source at ``t`` (the mission ends). An agent that hears a
+        peer's FOUND passes ``t`` as the finder stamped it (the finder's clock) and ``heard_at``,
+        its own mission time when it heard it."""
 
     def on_model(self, robot: int, t: float, X: Any, y: Any, hyper: Any) -> None:
         """After a model-based replan of ``robot`` at ``t``: the data it planned with (``X`` (n, 2),
@@ -64,7 +66,7 @@ class NullObserver:
     def on_message(self, message: Any, receiver: int, t: float, outcome: str) -> None:
         pass
 
-    def on_found(self, robot: int, t: float, position: Any) -> None:
+    def on_found(self, robot: int, t: float, position: Any, heard_at: float | None = None) -> None:
         pass
 
     def on_model(self, robot: int, t: float, X: Any, y: Any, hyper: Any) -> None:
@@ -98,8 +100,8 @@ class RecordingObserver(NullObserver):
     def on_message(self, message, receiver, t, outcome):
         self.events.append(("message", (message, receiver, t, outcome)))
 
-    def on_found(self, robot, t, position):
-        self.events.append(("found", (robot, t, position)))
+    def on_found(self, robot, t, position, heard_at=None):
+        self.events.append(("found", (robot, t, position) if heard_at is None else (robot, t, position, heard_at)))
 
     def on_mission_end(self, result):
         self.events.append(("mission_end", (result,)))

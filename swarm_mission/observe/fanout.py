@@ -34,8 +34,8 @@ class FanOutObserver(NullObserver):
     def on_message(self, message, receiver, t, outcome):
         self._forward("on_message", message, receiver, t, outcome)
 
-    def on_found(self, robot, t, position):
-        self._forward("on_found", robot, t, position)
+    def on_found(self, robot, t, position, heard_at=None):
+        self._forward("on_found", robot, t, position, *(() if heard_at is None else (heard_at,)))
 
     def on_state(self, robot, t, phase, reason):
         self._forward("on_state", robot, t, phase, reason)

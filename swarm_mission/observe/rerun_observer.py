@@ -226,14 +226,17 @@ class RerunObserver(NullObserver):
         self.stream.log(self.scalar_style(vehicle, name), rr.Scalars([float(value)]))
 
     def event(self, t: float, text: str, *, vehicle: int | None = None, kind: str = "event",
-              level: str = "INFO", finder: int | None = None) -> None:
-        """One line of the event log; ``kind``, ``vehicle`` (and ``finder``) ride along for readers."""
+              level: str = "INFO", finder: int | None = None, t_found: float | None = None) -> None:
+        """One line of the event log; ``kind``, ``vehicle`` (and ``finder``, a heard FOUND's
+        ``t_found`` on the finder's clock) ride along for readers."""
         self.at(t, vehicle)
         extra = {"kind": kind}
         if vehicle is not None:
             extra["vehicle"] = int(vehicle)
         if finder is not None:
             extra["finder"] = int(finder)
+        if t_found is not None:
+            extra["t_found"] = float(t_found)
         self.stream.log(layout.EVENTS, rr.TextLog(text, level=level), rr.AnyValues(**extra))
 
     def style(self, vehicle: int) -> None:
@@ -409,12 +412,15 @@ class RerunObserver(NullObserver):
         self.at(t, receiver)
         self.scalar(receiver, "messages_missed", self.missed[receiver])
 
-    def on_found(self, robot: int, t: float, position: Any) -> None:
+    def on_found(self, robot: int, t: float, position: Any, heard_at: float | None = None) -> None:
         if not self.wants(robot):
             if self.owner is not None:  # an agent heard a peer's FOUND: its file says so, under its own id
-                self.event(t, f"v{self.owner}: FOUND heard from v{robot} at t={t:.2f} s, at "
-                              f"({float(position[0]):.3f}, {float(position[1]):.3f})", vehicle=self.owner,
-                           kind="found_heard", finder=robot)
+                # on the hearer's mission clock (when it heard), never before what it logged already: the
+                # finder's stamp is on the finder's clock and rides along as ``t_found``
+                heard = max(float(t if heard_at is None else heard_at), self._last_t)
+                self.event(heard, f"v{self.owner}: FOUND heard from v{robot} (found at t={t:.2f} s on its clock), "
+                                  f"at ({float(position[0]):.3f}, {float(position[1]):.3f})", vehicle=self.owner,
+                           kind="found_heard", finder=robot, t_found=t)
             return
         self.flush_observations(robot)
         self.at(t, robot)

@@ -109,6 +109,7 @@ def merge_recordings(paths: Iterable[str | Path], out_path: str | Path, *, truth
         inputs += file_chunks
     stream = LazyChunkStream.from_iter(inputs)
     chunks = stream.collect().stream().to_chunks() if compact else stream.to_chunks()
+    chunks = [sort_on_mission_time(c) for c in chunks]  # the agents' events interleave in one chunk
     entity_paths = {c.entity_path for c in chunks}
     vehicles = layout.vehicles_in(entity_paths)
     arena = truth.world.arena if truth is not None else _arena_of(chunks)
@@ -162,6 +163,33 @@ def shift_mission_time(chunk: Chunk, seconds: float) -> Chunk:
     return out
 
 
+def sort_on_mission_time(chunk: Chunk) -> Chunk:
+    """``chunk`` with its rows in ``mission_time`` order (ties in logging order), as the event log
+    of several agents must be once their rows share chunks; a sorted chunk as it is. The row ids
+    (TUIDs: big-endian, so byte order is logging order) are handed out again in the new row order,
+    so the chunk stays sorted by row id too, as the SDK's store requires of a chunk it collects;
+    the other sort flags are dropped for the SDK to set anew."""
+    if chunk.is_static or layout.MISSION_TIME not in chunk.timeline_names:
+        return chunk
+    batch = chunk.to_record_batch()
+    t = batch.column(layout.MISSION_TIME).cast(pa.int64()).to_numpy(zero_copy_only=False)
+    if len(t) < 2 or bool((t[1:] >= t[:-1]).all()):
+        return chunk
+    row_id = next(i for i, f in enumerate(batch.schema) if (f.metadata or {}).get(b"rerun:kind") == b"control")
+    ids = batch.column(row_id)
+    by_id = sorted(range(len(ids)), key=lambda i: ids[i].as_py())
+    rank = {row: k for k, row in enumerate(by_id)}
+    rows = sorted(range(len(t)), key=lambda i: (t[i], rank[i]))  # time, then logging order
+    ordered = batch.take(pa.array(rows))
+    ordered = ordered.set_column(row_id, batch.schema.field(row_id), ids.take(pa.array(by_id)))
+    fields = [f if i == row_id else f.with_metadata({k: v for k, v in (f.metadata or {}).items()
+                                                      if k != b"rerun:is_sorted"})
+              for i, f in enumerate(ordered.schema)]
+    (out,) = Chunk.from_record_batch(pa.RecordBatch.from_arrays(
+        ordered.columns, schema=pa.schema(fields, metadata=ordered.schema.metadata)))
+    return out
+
+
 def clock_property(reference: str | None, shifted: Mapping[int, float], own_clock: Iterable[int]) -> rr.AnyValues:
     """The ``clock`` property of a merge: ``reference``, ``applied`` (the offsets are in the data:
     readers must not add them), ``v<sysid>`` = s added to that vehicle's mission time, and
@@ -187,4 +215,5 @@ def _arena_of(chunks) -> tuple | None:
     return None
 
 
-__all__ = ["MergedRecording", "clock_property", "merge_recordings", "recording_identity", "shift_mission_time"]
+__all__ = ["MergedRecording", "clock_property", "merge_recordings", "recording_identity", "shift_mission_time",
+           "sort_on_mission_time"]

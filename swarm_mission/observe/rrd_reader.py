@@ -182,6 +182,7 @@ class Event:
     kind: str | None = None
     vehicle: int | None = None  # whose event (None: the mission's)
     finder: int | None = None  # FOUND events: who found the source
+    t_found: float | None = None  # a heard FOUND: the finder's stamp, on the finder's own mission clock
 
 
 @dataclass
@@ -242,14 +243,15 @@ def read_events(recording: Recording) -> list[Event]:
             return batch.column(name).to_pylist() if name in names else [None] * n
 
         texts, levels, kinds, vehicles = col("TextLog:text"), col("TextLog:level"), col("kind"), col("vehicle")
-        finders = col("finder")
+        finders, stamps = col("finder"), col("t_found")
         ids = _row_ids(batch)
         for i in range(n):
             if texts[i] is not None:
-                vehicle, finder = _single(vehicles[i]), _single(finders[i])
+                vehicle, finder, stamp = _single(vehicles[i]), _single(finders[i]), _single(stamps[i])
                 rows.append(((float(t[i]), ids[i]),
                              Event(float(t[i]), _single(levels[i]) or "INFO", _single(texts[i]), _single(kinds[i]),
-                                   None if vehicle is None else int(vehicle), None if finder is None else int(finder))))
+                                   None if vehicle is None else int(vehicle), None if finder is None else int(finder),
+                                   None if stamp is None else float(stamp))))
     rows.sort(key=lambda r: r[0])
     return [event for _, event in rows]
 
@@ -316,10 +318,21 @@ def mission_report(recording: Recording) -> MissionReport:
         files=[str(p) for p in recording.paths], vehicles=recording.vehicles(),
         t_start=span[0] if span else None, t_end=span[1] if span else None,
         duration_s=(span[1] - span[0]) if span else None,
-        found=first is not None, finder=finder, t_found=first.t if first else None,
+        found=first is not None, finder=finder, t_found=_t_found(first, clock),
         found_position=found_position, has_truth=recording.has(layout.TRUTH_SOURCE),
         blueprints=recording.blueprints, mission=mission, result=result, clock=clock, per_vehicle=per_vehicle,
         events=events, lost=dict(recording.lost))
+
+
+def _t_found(first: Event | None, clock: dict) -> float | None:
+    """The find's mission time: the finder's FOUND event; a heard one (the finder's file missing)
+    gives the finder's stamp, moved onto the swarm's clock when the recording knows the finder's
+    offset (older files without the stamp: the time it was heard)."""
+    if first is None:
+        return None
+    if first.kind != "found_heard" or first.t_found is None:
+        return first.t
+    return first.t_found + (clock.get("offsets") or {}).get(first.finder, 0.0)
 
 
 def recording_files(path: str | Path) -> list[Path]:

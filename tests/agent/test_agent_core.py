@@ -268,3 +268,16 @@ def test_escaped_plans_are_counted_in_the_agent_summary():
     d.feed(ac.PlanComputed(plan.request_id, replace(decision, escaped=True), 1.0, inputs))
     assert d.core.state.phase is P.TRANSIT
     assert d.core.fill_summary(1.0).escapes == 1
+
+
+def test_a_heard_found_reaches_the_observer_with_the_hearers_mission_time():
+    """The finder's stamp is on the finder's clock; the hearer's event log needs its own (when it heard)."""
+    from swarm_mission.protocol import tunnel
+
+    d = Drive(config("mission.robots=3", "agent.start_barrier_s=0"))
+    d.searching()
+    d.fix(0.6, 0.6, d.core.rules.altitude_m, dt_ms=5_000)
+    now = d.core.tracker.mission_time()
+    d.feed(ac.TunnelReceived(tunnel.FoundReceived(3, 0, now - 4.0, (1.9, 2.3))))
+    (found,) = [a for a in d.actions if isinstance(a, ac.Observe) and a.method == "on_found"]
+    assert found.args[:3] == (3, now - 4.0, (1.9, 2.3)) and found.args[3] == pytest.approx(now)

@@ -222,3 +222,41 @@ def test_two_recordings_in_one_process_and_background_gp_images(tmp_path, case1_
                                       b.column(layout.gp_mean(v), "DepthImage:buffer").steps)
         for x, y in zip(ia, ib):
             np.testing.assert_allclose(x, y, atol=1e-6)
+
+
+def events_sorted_in_file(path) -> bool:
+    """Every /events chunk of ``path`` sorted on mission_time (what `rerun rrd stats` checks)."""
+    from rerun.chunk import RrdReader
+
+    for chunk in RrdReader(path).stream():
+        if chunk.entity_path == "/" + layout.EVENTS and layout.MISSION_TIME in chunk.timeline_names:
+            t = chunk.to_record_batch().column(layout.MISSION_TIME).cast("int64").to_pylist()
+            if t != sorted(t):
+                return False
+    return True
+
+
+def test_a_heard_found_is_on_the_hearers_clock_and_the_event_log_stays_sorted(tmp_path, case1_config):
+    path = tmp_path / "agent5.rrd"
+    observer = RerunObserver(path, recording_id="m-3", vehicles=[5], config=case1_config, log_truth=False,
+                             compact=False)
+    observer.on_event(5, 34.0, "failsafe: a warning at 34 s")
+    observer.on_found(3, 33.9, (1.9, 2.28), 34.5)  # stamped by v3 at 33.9 s on its clock; v5 heard it at 34.5 s
+    observer.on_mission_end({"found": True, "found_by": 3, "t_found": 33.9, "t_end": 40.0})
+    events = read_events(Recording(path))
+    heard = next(e for e in events if e.kind == "found_heard")
+    assert heard.t == 34.5 and heard.t_found == 33.9 and "33.90 s on its clock" in heard.text
+    assert events_sorted_in_file(path)
+    report = mission_report(Recording(path))
+    assert report.finder == 3 and report.t_found == 33.9  # the finder's stamp, not the hearing time
+
+
+def test_a_heard_found_without_a_hearing_time_is_never_before_what_the_file_logged(tmp_path, case1_config):
+    path = tmp_path / "agent5.rrd"
+    observer = RerunObserver(path, recording_id="m-4", vehicles=[5], config=case1_config, log_truth=False,
+                             compact=False)
+    observer.on_event(5, 34.0, "failsafe: a warning at 34 s")
+    observer.on_found(3, 33.9, (1.9, 2.28))
+    observer.close()
+    heard = next(e for e in read_events(Recording(path)) if e.kind == "found_heard")
+    assert heard.t == 34.0 and events_sorted_in_file(path)

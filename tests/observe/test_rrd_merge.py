@@ -212,3 +212,23 @@ def test_inspect_says_which_clock_a_merged_recording_is_on(shifted, capsys):
     text = " ".join(capsys.readouterr().out.split())  # rich wraps long lines
     assert ("clock: the swarm's mission clock via SYSTEM_TIME; offsets applied at the merge: "
             "v1 +0.000 s, v2 +1.500 s, v3 +0.750 s") in text
+
+
+def test_the_merged_event_log_is_sorted_on_mission_time(tmp_path, case1_config):
+    """Two agents' events interleave in time; after the merge every /events chunk is in mission-time order."""
+    from rerun.chunk import RrdReader
+
+    observers = {v: RerunObserver(tmp_path / f"agent{v}.rrd", recording_id="m-5", vehicles=[v], config=case1_config,
+                                  log_truth=False) for v in (1, 3)}
+    for v, times in ((1, (1.0, 3.0, 5.0)), (3, (2.0, 4.0))):
+        observers[v].at(0.0, v)
+        observers[v].log_position(v, (0.5, 0.5))  # the file's vehicle, for its clock offset
+        for t in times:
+            observers[v].on_event(v, t, f"v{v}: an event at {t} s")
+        observers[v].close()
+    out = tmp_path / "mission.rrd"
+    merge_recordings([o.path for o in observers.values()], out, clock_offsets={1: 0.0, 3: 0.5})
+    stamps = [chunk.to_record_batch().column(layout.MISSION_TIME).cast("int64").to_pylist()
+              for chunk in RrdReader(out).stream() if chunk.entity_path == "/" + layout.EVENTS]
+    assert stamps and all(s == sorted(s) for s in stamps)
+    assert [e.t for e in read_events(Recording(out))] == [1.0, 2.5, 3.0, 4.5, 5.0]
