@@ -52,7 +52,9 @@ class SitlSection:
     autopilot: str = "stub"  # "stub": sitl-stub; "ardupilot": N instances of ardupilot_bin + payload relays
     ardupilot_bin: str = ""  # the ArduCopter SITL binary (e.g. build/sitl/bin/arducopter)
     ardupilot_model: str = "quad"  # its --model
-    ardupilot_defaults: str = ""  # parameter files (comma-separated) read before the generated one, e.g. copter.parm
+    # parameter files (comma-separated) read before the generated one; "": the binary tree's copter.parm, else
+    # the model's frame generated into mission.parm (gcs/ardupilot_params.py)
+    ardupilot_defaults: str = ""
 
     def _check(self):
         if not 1026 <= self.base_port <= 65000:

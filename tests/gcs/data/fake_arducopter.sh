@@ -20,6 +20,15 @@ die=""
 if [ -n "${FAKE_ARDUCOPTER_DIE_SYSID:-}" ] && [ "$FAKE_ARDUCOPTER_DIE_SYSID" = "$sysid" ]; then
   die="timeout -s KILL ${FAKE_ARDUCOPTER_DIE_AFTER_S:-5}"
 fi
-exec $die "${FAKE_ARDUCOPTER_PYTHON:-$root/.venv/bin/python}" -m sitl_stub.cli "$@" \
+# FAKE_ARDUCOPTER_CONFIG: the mission the stand-in simulates (its field, origin, start-up), relative
+# to the checkout or absolute; the real binary needs none (default: the stub's, configs/case1.toml)
+config=""
+if [ -n "${FAKE_ARDUCOPTER_CONFIG:-}" ]; then
+  case "$FAKE_ARDUCOPTER_CONFIG" in
+    /*) config="--config $FAKE_ARDUCOPTER_CONFIG" ;;
+    *) config="--config $root/$FAKE_ARDUCOPTER_CONFIG" ;;
+  esac
+fi
+exec $die "${FAKE_ARDUCOPTER_PYTHON:-$root/.venv/bin/python}" -m sitl_stub.cli "$@" $config \
   --set sitl.lockstep=false --set "sitl.ekf_ready_s=${FAKE_ARDUCOPTER_EKF_S:-3}" --ground "" \
   --base-port $((${FAKE_ARDUCOPTER_UDP_BASE:-31000} + 100 * instance))
