@@ -71,8 +71,9 @@ class DefaultsPlan:
         frame = f"FRAME_CLASS {fc}" + ("" if ft is None else f", FRAME_TYPE {ft}")
         files = f"{', '.join(str(f) for f in self.files)} ({self.source}), then " if self.files else ""
         if self.arming_params:
-            return (f"ArduPilot defaults: {files}mission.parm with the mission's parameters and {frame} for the "
-                    f"model" + ("" if self.files else " (no copter.parm beside the binary)"))
+            return (f"ArduPilot defaults: {files}mission.parm with the mission's parameters, {frame} for the "
+                    f"model and the simulated IMUs' calibration marks"
+                    + ("" if self.files else " (no copter.parm beside the binary)"))
         return f"ArduPilot defaults: {files}mission.parm with the mission's parameters ({frame} from the files)"
 
 
