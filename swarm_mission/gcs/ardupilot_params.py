@@ -13,8 +13,8 @@ vehicle's defaults from the binary's source tree, ``Tools/autotest/default_param
 2. else the launcher's files, found from the binary's path: a binary at
    ``SRC/build/sitl/bin/arducopter`` has its tree at ``SRC`` (four levels up);
 3. else nothing but the generated ``mission.parm``, which then also carries what the model needs
-   to arm: its ``FRAME_CLASS`` / ``FRAME_TYPE`` (``frame_for_model``) and the simulated IMUs'
-   calibration marks (``SITL_ARMING_PARAMS``).
+   to arm: its ``FRAME_CLASS`` / ``FRAME_TYPE`` (``frame_for_model``) and the simulated sensors'
+   calibration (``SITL_ARMING_PARAMS``).
 
 The generated file always comes last (the mission's own parameters win). Reading and stat'ing
 files is all this module does; no processes, no sockets.
@@ -44,11 +44,14 @@ MODEL_FRAMES: dict[str, tuple[int, int]] = {
 }
 
 # What else a fresh SITL eeprom needs to pass the pre-arm checks once the frame is set: the
-# simulated accelerometers count as calibrated only with offsets/scales off their defaults
-# (the launcher's copter.parm sets the same marks for this reason)
+# simulated accelerometers count as calibrated only with offsets/scales off their defaults, and a
+# compass only with offsets, which SITL simulates as (5, 13, -18) mGauss per compass by default
+# (the launcher's copter.parm sets the same values for these reasons)
+SIM_COMPASS_OFFSETS = {"X": 5.0, "Y": 13.0, "Z": -18.0}
 SITL_ARMING_PARAMS: dict[str, float] = {
     **{f"INS_ACC{n}OFFS_{a}": 0.001 for n in ("", "2", "3") for a in "XYZ"},
     **{f"INS_ACC{n}SCAL_{a}": 1.001 for n in ("", "2", "3") for a in "XYZ"},
+    **{f"COMPASS_OFS{n}_{a}": v for n in ("", "2", "3") for a, v in SIM_COMPASS_OFFSETS.items()},
 }
 
 
@@ -72,7 +75,7 @@ class DefaultsPlan:
         files = f"{', '.join(str(f) for f in self.files)} ({self.source}), then " if self.files else ""
         if self.arming_params:
             return (f"ArduPilot defaults: {files}mission.parm with the mission's parameters, {frame} for the "
-                    f"model and the simulated IMUs' calibration marks"
+                    f"model and the simulated sensors' calibration"
                     + ("" if self.files else " (no copter.parm beside the binary)"))
         return f"ArduPilot defaults: {files}mission.parm with the mission's parameters ({frame} from the files)"
 

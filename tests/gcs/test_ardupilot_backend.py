@@ -70,7 +70,7 @@ def test_with_only_the_binary_the_generated_defaults_carry_the_models_frame(tmp_
     config = load_config(ROOT / "configs" / "case1.toml")
     params = parse_defaults(parm_text(config, plan))
     assert params["FRAME_CLASS"] == 1 and params["FRAME_TYPE"] == 0 and params["WPNAV_SPEED"] > 0
-    assert params["INS_ACCOFFS_X"] != 0  # the simulated IMU counts as calibrated
+    assert params["INS_ACCOFFS_X"] != 0 and params["COMPASS_OFS_Y"] != 0  # the simulated sensors count as calibrated
     assert frame_for_model("X") == (1, 1) and frame_for_model("hexa") == (2, 0) and frame_for_model("octa")[0] == 3
     assert frame_for_model("quad:custom.json") == (1, 0) and frame_for_model("heli") is None
     with pytest.raises(DefaultsError, match="sitl.ardupilot_model = 'heli'"):
