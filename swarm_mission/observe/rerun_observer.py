@@ -48,16 +48,21 @@ def open_recording(path: str | Path, recording_id: str, *, application_id: str =
                    log_wall_time: bool = True, send_properties: bool = True,
                    live_url: str | None = None) -> rr.RecordingStream:
     """A recording stream of its own that writes ``path`` (the footer is written on disconnect) and,
-    with ``live_url``, streams the same data to a viewer there (``observe.live``)."""
+    with ``live_url``, mirrors every call to a viewer there on a stream of its own, which never
+    makes the file's wait (``observe.live.TeeStream``)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     stream = rr.RecordingStream(application_id, recording_id=recording_id, send_properties=send_properties)
-    if live_url:
-        stream.set_sinks(rr.FileSink(str(path)), rr.GrpcSink(live_url))
-    else:
-        stream.save(path)
+    stream.save(path)
     if not log_wall_time:
         stream.set_log_time_enabled(False)
+    if live_url:
+        from .live import TeeStream, open_live
+
+        live = open_live(application_id, recording_id, live_url, send_properties=send_properties)
+        if not log_wall_time:
+            live.call("set_log_time_enabled", False)
+        return TeeStream(stream, live)
     return stream
 
 

@@ -54,16 +54,20 @@ def rerun_observer(args, config):
 
 
 def live_viewer_url(spec: str | None) -> str | None:
-    """--rerun's gRPC URL (a viewer spawned first for ``spawn``), or None; a bad value is a user error."""
+    """--rerun's gRPC URL (a viewer spawned first for ``spawn``), or None: no --rerun, or no viewer
+    to stream to (said in one line on stderr; the mission runs without). A bad value is a user error."""
     if not spec:
         return None
     from swarm_mission.gcs.errors import UserError
     from swarm_mission.observe.live import LiveViewError, parse_live, start_viewer
 
     try:
-        return start_viewer(*parse_live(spec))
+        url, why_not = start_viewer(*parse_live(spec))
     except LiveViewError as exc:
         raise UserError(str(exc)) from None
+    if why_not:
+        print(f"swarm-mission: {why_not}", file=sys.stderr, flush=True)
+    return url
 
 
 def mission_overrides(args) -> list[str]:
@@ -95,5 +99,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {path}", file=sys.stderr)
     if getattr(args, "rrd", None):
         live = f"; streamed live to {observer.live_url}" if getattr(observer, "live_url", None) else ""
+        lost = getattr(getattr(getattr(observer, "stream", None), "live", None), "lost", None)
+        live += f" (the live stream stopped: {lost})" if live and lost else ""
         print(f"wrote {args.rrd} (open with: rerun {args.rrd}){live}", file=sys.stderr)
     return 0
