@@ -4,6 +4,7 @@ so that ``swarm-mission --help`` stays fast."""
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 from swarm_mission.config.schema import OPTIMIZERS
@@ -14,7 +15,8 @@ DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "case2.toml"
 def register(sub) -> None:
     parser = sub.add_parser("planner", help="time plan_next_waypoint on a Case-2-like problem",
                             description="Time the planner's decisions on a Case-2-like problem (N observations "
-                                        "along realistic legs, M peers' planned legs); print a line and JSON.")
+                                        "along realistic legs, M peers' planned legs): a line per optimizer on stderr, "
+                                        "the figures as one JSON document on stdout (a list for several optimizers).")
     parser.add_argument("--samples", type=int, default=1000,
                         help="observations N the planner sees (default 1000)")
     parser.add_argument("--peers", type=int, default=99,
@@ -38,13 +40,15 @@ def main(args) -> int:
     for optimizer in args.optimizer or OPTIMIZERS:
         result = run(args.samples, args.peers, args.decisions, args.seed, args.config, gap=not args.no_gap,
                      variant=args.variant, optimizer=optimizer)
+        gap = ("gap not checked (--no-gap)" if result["optimality_gap_median"] is None else
+               f"gap median {result['optimality_gap_median']} max {result['optimality_gap_max']}")
         print(f"planner N={result['samples']} M={result['peers']} optimizer={optimizer}: median "
               f"{result['median_ms']:.1f} ms, p95 {result['p95_ms']:.1f} ms, cholesky {result['cholesky_ms']:.2f} ms, "
-              f"ratio {result['ratio_to_cholesky']:.1f}, gap median {result['optimality_gap_median']} "
-              f"max {result['optimality_gap_max']}")
-        print(json.dumps(result))
+              f"ratio {result['ratio_to_cholesky']:.1f}, {gap}", file=sys.stderr, flush=True)
         results.append(result)
+    document = json.dumps(results[0] if len(results) == 1 else results, indent=2) + "\n"
+    sys.stdout.write(document)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(results[0] if len(results) == 1 else results, indent=2) + "\n")
+        args.json.write_text(document)
     return 0

@@ -51,6 +51,19 @@ def limit_blas_threads() -> None:
     threadpool_limits(int(threads))
 
 
+EXIT_CLOSED_PIPE = 141  # 128 + SIGPIPE: what a process the closed pipe had killed would return
+
+
+def silence_stdout() -> None:
+    """Point stdout at /dev/null, so nothing more (the interpreter's last flush) meets the closed pipe."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):  # stdout without a file descriptor (a test's capture)
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
     limit_blas_threads()
     parser = build_parser()
@@ -59,7 +72,12 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        return int(args.func(args) or 0)
+        status = int(args.func(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's last flush
+        return status
+    except BrokenPipeError:  # `swarm-mission ... | head -1`: the reader has what it wanted
+        silence_stdout()
+        return EXIT_CLOSED_PIPE
     except ConfigError as exc:
         print(f"swarm-mission: config error: {exc}", file=sys.stderr)
         return 2

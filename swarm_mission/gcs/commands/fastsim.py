@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from swarm_mission.config import VARIANTS, load_config
+from swarm_mission.config import VARIANTS, ConfigError, load_config
 from swarm_mission.gcs.help_text import METRIC_LEGEND
 
 
@@ -70,21 +70,36 @@ def live_viewer_url(spec: str | None) -> str | None:
     return url
 
 
+def option_overrides(args) -> dict[str, str]:
+    """{config override: the option that asked for it}, e.g. {"mission.robots=0": "--robots 0"}."""
+    options = {}
+    for option, key, value in (("--robots", "mission.robots", args.robots), ("--variant", "planner.variant", args.variant),
+                               ("--seed", "mission.seed", args.seed)):
+        if value is not None:
+            options[f"{key}={value}"] = f"{option} {value}"
+    return options
+
+
 def mission_overrides(args) -> list[str]:
-    overrides = list(args.overrides)
-    if args.robots is not None:
-        overrides.append(f"mission.robots={args.robots}")
-    if args.variant is not None:
-        overrides.append(f"planner.variant={args.variant}")
-    if args.seed is not None:
-        overrides.append(f"mission.seed={args.seed}")
-    return overrides
+    return list(args.overrides) + list(option_overrides(args))
+
+
+def load_with_options(path, overrides: list[str], options: dict[str, str]):
+    """``load_config``; a value refused that came from a command option is blamed on that option
+    (``--robots 0: mission.robots: must be >= 1``), not on the ``--set`` it became."""
+    try:
+        return load_config(path, overrides)
+    except ConfigError as exc:
+        option = options.get(exc.source.removeprefix("--set ")) if exc.source.startswith("--set ") else None
+        if option is None:
+            raise
+        raise ConfigError(option, exc.key, exc.message) from None
 
 
 def run(args: argparse.Namespace) -> int:
     from swarm_mission.sim.engine import simulate
 
-    config = load_config(args.config, mission_overrides(args))
+    config = load_with_options(args.config, mission_overrides(args), option_overrides(args))
     # Hook for a later --rrd PATH: a command option that sets observer_factory(args, config).
     observer = args.observer_factory(args, config) if getattr(args, "observer_factory", None) else None
     started = time.perf_counter()

@@ -106,7 +106,11 @@ def print_report(data: dict, *, max_events: int = 40) -> None:
 
     from swarm_mission.observe.rerun_layout import T_FOUND_DEFINITION
 
-    console = Console()
+    class PipeConsole(Console):
+        def on_broken_pipe(self) -> None:  # the CLI's quiet exit for a closed pipe (gcs.cli), not rich's
+            raise BrokenPipeError
+
+    console = PipeConsole()
     mission = data.get("mission") or {}
     name = mission.get("config", "mission")
     title = f"{name}: {len(data['vehicles'])} vehicles"

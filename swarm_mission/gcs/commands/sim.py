@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import math
+import os
+import shutil
 import sys
 from pathlib import Path
 
@@ -61,8 +64,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.vehicles is not None and not 1 <= args.vehicles <= 250:
         raise UserError("--vehicles must be in 1..250")
-    if args.speedup is not None and args.speedup <= 0:
-        raise UserError("--speedup must be > 0")
+    if args.speedup is not None and not (math.isfinite(args.speedup) and args.speedup > 0):
+        raise UserError(f"--speedup {args.speedup:g}: must be a finite number > 0")
     overrides = list(args.overrides)
     if args.lockstep is not None:
         overrides.append(f"sitl.lockstep={'true' if args.lockstep else 'false'}")
@@ -75,6 +78,10 @@ def run(args: argparse.Namespace) -> int:
                          in_process=args.in_process, base_port=args.base_port, ground_url=args.ground,
                          wall_timeout_s=args.timeout, live_url=live_viewer_url(args.rerun))
     mission = Mission(request)
+    if mission.config.sitl.autopilot == "ardupilot":
+        check_ardupilot_binary(mission.config.sitl.ardupilot_bin,
+                               "--ardupilot-bin" if args.ardupilot_bin is not None else "sitl.ardupilot_bin")
+    fresh_run_dir = not mission.run_dir.exists()
     live = not args.no_display and sys.stdout.isatty()
     ardupilot = mission.config.sitl.autopilot == "ardupilot"
     pace = "ArduPilot SITL, no lockstep" if ardupilot else ("lockstep" if mission.config.sitl.lockstep else "no lockstep")
@@ -94,6 +101,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         summary = _run_live(mission) if live else mission.run(on_tick=_EventLines())
     except MissionError as exc:
+        if fresh_run_dir:
+            remove_if_empty(mission.run_dir)  # a start that failed before anything was written leaves nothing
         raise UserError(str(exc)) from None
     _report(summary, mission)
     if summary["interrupted"]:
@@ -101,6 +110,27 @@ def run(args: argparse.Namespace) -> int:
     # docs/cli.md: 1 when the outcome is a failure, an agent that crashed or ended unsuccessfully
     failed = [v["sysid"] for v in summary["per_vehicle"] if v.get("success") is False]
     return 1 if summary["crashed_agents"] or failed or summary["ended_by"] == "the stub exited" else 0
+
+
+def check_ardupilot_binary(binary: str, option: str) -> None:
+    """The ArduCopter SITL binary must be a file this user may run; one line naming ``option`` if not."""
+    from swarm_mission.gcs.errors import UserError
+
+    if not binary:
+        return  # the backend says what to give
+    path = Path(binary).expanduser()
+    if not path.exists():
+        raise UserError(f"{option} {binary}: no such file")
+    if not path.is_file():
+        raise UserError(f"{option} {binary}: not a file (the ArduCopter SITL binary, e.g. build/sitl/bin/arducopter)")
+    if not os.access(path, os.X_OK):
+        raise UserError(f"{option} {binary}: not executable (the ArduCopter SITL binary, e.g. build/sitl/bin/arducopter)")
+
+
+def remove_if_empty(folder: Path) -> None:
+    """Remove ``folder`` if it holds no file at all (empty subfolders included)."""
+    if folder.is_dir() and not any(p.is_file() for p in folder.rglob("*")):
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def _run_live(mission) -> dict:
