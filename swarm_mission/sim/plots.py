@@ -15,12 +15,38 @@ from sitl_stub.world import SignalField  # noqa: E402
 from swarm_mission.config import VARIANTS, load_config  # noqa: E402
 
 
-def tau_by_variant(rows: Sequence[dict], path: Path, *, paper: dict, labels: dict) -> None:
+def plain_number(value: float, _position=None) -> str:
+    """A tick label as a person writes it: 0.2, 1, 15, 0.05 (never 2.0×10⁻¹)."""
+    return f"{value:.6g}"
+
+
+TAU_TICKS = (0.0, 0.05, 0.1, 0.2, 0.3, 0.5, 1.0, 2.0, 3.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1000.0)
+
+
+def tau_axis(ax, values: Sequence[float]) -> None:
+    """τ's y axis in plain numbers: linear while τ stays below 10; beyond, symlog (linear below 1) with
+    ticks at 0, 0.2, 0.5, 1, 2, 5, 10, ... so a few large τ do not squash the rest."""
+    from matplotlib.ticker import FixedLocator, FuncFormatter, MaxNLocator, NullFormatter
+
+    top = max([abs(v) for v in values if np.isfinite(v)], default=1.0)
+    if top > 10.0:
+        ax.set_yscale("symlog", linthresh=1.0)
+        ax.yaxis.set_major_locator(FixedLocator([t for t in TAU_TICKS if t <= top * 1.5]))
+    else:
+        ax.yaxis.set_major_locator(MaxNLocator(nbins=6))
+    ax.yaxis.set_major_formatter(FuncFormatter(plain_number))
+    ax.yaxis.set_minor_formatter(NullFormatter())
+
+
+def tau_figure(rows: Sequence[dict], *, paper: dict, labels: dict):
     """τ of every successful mission per variant (one panel per case), the paper's τ as a red bar."""
+    from matplotlib.lines import Line2D
+
     cases = sorted({r["label"] for r in rows})
     fig, axes = plt.subplots(1, len(cases), figsize=(6 * len(cases), 4.5), squeeze=False)
     for ax, case in zip(axes[0], cases):
         variants = [v for v in VARIANTS if any(r["label"] == case and r["variant"] == v for r in rows)]
+        shown = []
         for i, variant in enumerate(variants):
             members = [r for r in rows if r["label"] == case and r["variant"] == variant]
             taus = [r["tau"] for r in members if r["found"]]
@@ -28,6 +54,7 @@ def tau_by_variant(rows: Sequence[dict], path: Path, *, paper: dict, labels: dic
                 jitter = np.linspace(-0.15, 0.15, len(taus)) if len(taus) > 1 else [0.0]
                 ax.scatter(i + np.asarray(jitter), taus, s=14, alpha=0.7, color="tab:blue")
                 ax.hlines(np.median(taus), i - 0.3, i + 0.3, color="tab:blue", lw=2)
+                shown += taus
             failed = len(members) - len(taus)
             if failed:
                 ax.annotate(f"{failed}/{len(members)} failed", (i, 0.02), xycoords=("data", "axes fraction"),
@@ -35,26 +62,37 @@ def tau_by_variant(rows: Sequence[dict], path: Path, *, paper: dict, labels: dic
             reference = paper.get((case, variant), (None, None))[0]
             if reference is not None:
                 ax.hlines(reference, i - 0.35, i + 0.35, color="tab:red", lw=1.5, linestyles="--")
+                shown.append(reference)
         ax.set_xticks(range(len(variants)), [labels.get(v, v) for v in variants], rotation=20, ha="right", fontsize=8)
-        ax.set_yscale("symlog", linthresh=1.0)
+        tau_axis(ax, shown)
         ax.set_ylabel("relative completion time τ")
-        ax.set_title(f"{case}: measured (blue: missions, bar: median), paper (red dashed)", fontsize=9)
+        ax.set_xlabel("variant")
+        ax.set_title(f"{case}: τ per variant", fontsize=9)
+        ax.legend(handles=[Line2D([], [], marker="o", ls="", color="tab:blue", alpha=0.7, label="a mission"),
+                           Line2D([], [], color="tab:blue", lw=2, label="median"),
+                           Line2D([], [], color="tab:red", lw=1.5, ls="--", label="paper")], fontsize=7)
         ax.grid(alpha=0.3)
     fig.tight_layout()
+    return fig
+
+
+def tau_by_variant(rows: Sequence[dict], path: Path, *, paper: dict, labels: dict) -> None:
+    """``tau_figure`` to the PNG ``path``."""
+    fig = tau_figure(rows, paper=paper, labels=labels)
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
-def trajectories(config_path: str, overrides: Sequence[str], examples: Sequence[dict], path: Path, *, labels: dict) -> None:
-    """One panel per variant: every robot's path over the true field's contours."""
+def trajectories_figure(config_path: str, overrides: Sequence[str], examples: Sequence[dict], *, labels: dict):
+    """One panel per variant: every robot's path over the true field's contours, in metres."""
     config = load_config(config_path, list(overrides))
     field = SignalField(config.world)
     (x0, x1), (y0, y1) = config.world.arena
     gx, gy = np.meshgrid(np.linspace(x0, x1, 120), np.linspace(y0, y1, 120))
     values = field(np.stack([gx, gy], axis=-1))
-    fig, axes = plt.subplots(1, len(examples), figsize=(4 * len(examples), 4.2), squeeze=False)
+    fig, axes = plt.subplots(1, len(examples), figsize=(4 * len(examples), 4.6), squeeze=False)
     for ax, result in zip(axes[0], examples):
-        ax.contourf(gx, gy, values, levels=20, cmap="Greys", alpha=0.6)
+        shaded = ax.contourf(gx, gy, values, levels=20, cmap="Greys", alpha=0.6)
         for robot in result["per_robot"]:
             pts = np.array([(x, y) for _, x, y in robot.get("path", [])])
             if len(pts):
@@ -62,15 +100,24 @@ def trajectories(config_path: str, overrides: Sequence[str], examples: Sequence[
                 ax.plot(pts[-1, 0], pts[-1, 1], "o", ms=3, color=line.get_color())
         sx, sy = config.world.source
         ax.add_patch(plt.Circle((sx, sy), config.world.detection_radius, color="tab:green", fill=False, lw=1.5))
-        ax.plot(sx, sy, "x", color="tab:green")
+        ax.plot(sx, sy, "x", color="tab:green", label="source (circle: ε)")
         outcome = f"τ = {result['tau']:.2f}" if result["found"] else "not found"
         ax.set_title(f"{labels.get(result['variant'], result['variant'])}: {outcome}", fontsize=9)
         ax.set_xlim(x0, x1)
         ax.set_ylim(y0, y1)
         ax.set_aspect("equal")
+        ax.set_xlabel("x east (m)")
+        ax.set_ylabel("y north (m)")
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=3, fontsize=7, frameon=False)
+    fig.colorbar(shaded, ax=list(axes[0]), fraction=0.03, pad=0.02, label="true signal")
     fig.suptitle(f"{config.name}, seed {examples[0]['seed']}, {examples[0]['robots']} robots", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    return fig
+
+
+def trajectories(config_path: str, overrides: Sequence[str], examples: Sequence[dict], path: Path, *, labels: dict) -> None:
+    """``trajectories_figure`` to the PNG ``path``."""
+    fig = trajectories_figure(config_path, overrides, examples, labels=labels)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
 
 
