@@ -66,7 +66,9 @@ def merge_agent_recordings(run_dir: Path, sysids, config=None, events=(), summar
     missing = len(list(sysids)) - len(paths)
     note = f"merged {merged.inputs} agent recordings ({merged.chunks} chunks)"
     if merged.lost:  # files a killed agent left: merged as far as they read
-        note += "; damaged: " + "; ".join(f"{_relative(p, run_dir)} ({why})" for p, why in merged.lost.items())
+        damaged = [f"{_relative(p, run_dir)} ({why})" for p, why in merged.lost.items()]
+        more = f"; and {len(damaged) - 2} more" if len(damaged) > 3 else ""
+        note += f"; {len(damaged)} damaged, merged as far as they read: " + "; ".join(damaged[:2] if more else damaged) + more
     return out, note + (f"; {missing} agent(s) left none" if missing else "")
 
 

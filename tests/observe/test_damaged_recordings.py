@@ -137,3 +137,21 @@ def test_the_merge_takes_a_killed_agents_file_as_far_as_it_goes(per_agent, tmp_p
     assert set(merged.lost) == {str(damaged), str(empty)}
     with pytest.raises(ValueError, match="agent3.rrd"):
         merge_recordings([paths[0], empty], tmp_path / "again.rrd")
+
+
+def test_the_run_merge_takes_killed_agents_files_quietly_and_says_so_in_its_note(per_agent, tmp_path):
+    """An interrupted swarm leaves agent files without their end: merged, one note, no warning per file."""
+    import warnings
+
+    from swarm_mission.gcs.recording import merge_agent_recordings
+
+    _, paths, _, _ = per_agent
+    run = agents_folder(tmp_path, paths)
+    for v in (2, 3):
+        frames = scan_frames(run / "agents" / str(v) / "agent.rrd")
+        cut(paths[v - 1], run / "agents" / str(v) / "agent.rrd", frames.ends[-1])  # not closed
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        out, note = merge_agent_recordings(run, [1, 2, 3])
+    assert out == run / "mission.rrd" and not [w for w in caught if "footer" in str(w.message)]
+    assert "merged 3 agent recordings" in note and "2 damaged" in note and "agents/2/agent.rrd (not closed" in note
