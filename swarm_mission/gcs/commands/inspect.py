@@ -115,7 +115,7 @@ def print_report(data: dict, *, max_events: int = 40) -> None:
     name = mission.get("config", "mission")
     title = f"{name}: {len(data['vehicles'])} vehicles"
     if mission.get("variant"):
-        title += f", {mission['variant']}, seed {mission.get('seed')}"
+        title += f", {mission['variant']}" + (f", seed {mission['seed']}" if mission.get("seed") is not None else "")
     console.print(f"[bold]{title}[/bold]  (recording {data['recording_id']}, {len(data['files'])} file(s))")
     duration = data["duration_s"]
     console.print(f"mission time: {data['t_start']:.1f} → {data['t_end']:.1f} s ({duration:.1f} s)"
@@ -126,7 +126,9 @@ def print_report(data: dict, *, max_events: int = 40) -> None:
     if data["found"]:
         where = data.get("found_position")
         at = f" at ({where[0]:.3f}, {where[1]:.3f})" if where else ""
-        console.print(f"[green]FOUND[/green] by vehicle {data['finder']} at t={data['t_found']:.2f} s{at}")
+        by = f" by vehicle {data['finder']}" if data.get("finder") is not None else ""
+        when = f" at t={data['t_found']:.2f} s" if data.get("t_found") is not None else ""
+        console.print(f"[green]FOUND[/green]{by}{when}{at}")
         console.print(f"({T_FOUND_DEFINITION})")
     elif (data.get("result") or {}).get("interrupted"):
         console.print("[yellow]interrupted[/yellow] before the source was found")
@@ -144,7 +146,8 @@ def print_report(data: dict, *, max_events: int = 40) -> None:
         console.print(line)
 
     table = Table(title="vehicles")
-    for column in ("vehicle", "samples", "decisions", "GP images", "path points", "final position"):
+    # the last position the recording holds (an agent logs its own until its mission ends: at the find)
+    for column in ("vehicle", "samples", "decisions", "GP images", "path points", "last logged position"):
         table.add_column(column, justify="right")
     for v in data["per_vehicle"]:
         final = v["final_position"]

@@ -105,11 +105,9 @@ def run(args: argparse.Namespace) -> int:
             remove_if_empty(mission.run_dir)  # a start that failed before anything was written leaves nothing
         raise UserError(str(exc)) from None
     _report(summary, mission)
-    if summary["interrupted"]:
-        return 130
-    # docs/cli.md: 1 when the outcome is a failure, an agent that crashed or ended unsuccessfully
-    failed = [v["sysid"] for v in summary["per_vehicle"] if v.get("success") is False]
-    return 1 if summary["crashed_agents"] or failed or summary["ended_by"] == "the stub exited" else 0
+    from swarm_mission.gcs.sim_report import exit_status
+
+    return exit_status(summary)  # docs/cli.md: 1 for a failure, an agent crashed, unsuccessful or unreported
 
 
 def check_ardupilot_binary(binary: str, option: str) -> None:
@@ -197,42 +195,7 @@ def event_stamp(mission, sim_s: float | None) -> str:
 
 
 def _report(s: dict, mission) -> None:
-    found = (f"found by vehicle {s['finder']} at t_found={s['t_found']:.1f} s (tau={s['tau']:.3f})"
-             if s["found"] and s["t_found"] is not None else ("found" if s["found"] else "NOT found"))
-    if s["interrupted"] and not s["found"]:
-        found = "interrupted"
-    rmse = f"{s['mapping_rmse']:.4f}" if s["mapping_rmse"] is not None else "-"
-    rtf = f"{s['real_time_factor']:.1f}x" if s["real_time_factor"] else "-"
-    ls = s.get("lockstep") or {}
-    held = (f" (lockstep: clock held {ls['held_wall_s']:.1f} s of wall for {ls['decisions_held']} decisions)"
-            if ls.get("enabled") else " (no lockstep)")
-    print(f"sim: {found}; delta={rmse}; decisions={s['decisions']}; wall {s['wall_s']:.1f} s, "
-          f"real-time factor {rtf} of {s['speedup']:g}x{held}; ended: {s['ended_by']}")
-    hover = (s.get("planning_hover") or {}).get("warning")
-    if hover:
-        print(f"sim: warning: {hover}")
-    forced = (ls.get("released_vehicle_dead") or 0) + (ls.get("released_silent") or 0)
-    if forced:
-        print(f"  lockstep: {forced} holds released without the agent's word "
-              f"({ls.get('released_vehicle_dead', 0)} vehicle dead, {ls.get('released_silent', 0)} agent silent)")
-    if s["found"] and s["t_found"] is not None:
-        seen = (s.get("detector_first") or {}).get("mission_time_s")
-        print(f"  t_found: mission time, sim s since the swarm's start (the first agent's mission start at its altitude layer), as in "
-              f"summary.json, per_vehicle[] and inspect" + (f"; the detector's first reading was at {seen:.1f} s"
-                                                              if seen is not None else ""))
-    for v in s["per_vehicle"]:
-        if not v.get("agent_summary") and v.get("mission_start_sim_s") is None and not v["crashed"]:
-            why = ("interrupted before its agent connected and took off" if s["interrupted"]
-                   else "its agent never reported")
-            print(f"  vehicle {v['sysid']}: {why} (exit {v['exit_code']})")
-            continue
-        crash = " CRASHED" if v["crashed"] else ""
-        why = f": {v['reason']}" if v.get("success") is False and v.get("reason") else ""
-        print(f"  vehicle {v['sysid']}: {v['final_state']}{crash} (exit {v['exit_code']}){why}; "
-              f"{v['decisions']} decisions, {v['observations']} observations, "
-              f"tunnel {v['tunnel_frames_sent']}/{v['tunnel_frames_received']}/{v['tunnel_frames_dropped']} "
-              f"sent/received/dropped, {v['commands_rejected']} commands rejected")
-    for note in s["notes"]:
-        print(f"  note: {note}")
-    print(f"  rrd: {s['rrd'] or 'none'} ({s['rrd_note']})")
-    print(f"sim: wrote {mission.run_dir / 'summary.json'}")
+    from swarm_mission.gcs.sim_report import report_lines
+
+    for line in report_lines(s, mission.run_dir / "summary.json"):
+        print(line)
