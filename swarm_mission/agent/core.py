@@ -83,6 +83,7 @@ class AgentCore(StartUpRules, TransitRules, SharingRules, SequenceRules):
         self.decisions = 0
         self.batch = 0
         self.warm_start = None
+        self.planner_memory = None  # the planner's memory between decisions (a restart begins afresh)
         self.target: tuple[float, float, float] | None = None  # arena x, y, alt above the origin
         self._last_sent_target: tuple[float, float, float] | None = None  # the fence's fallback for a NaN target
         self.progress: TargetProgress | None = None
@@ -183,7 +184,7 @@ class AgentCore(StartUpRules, TransitRules, SharingRules, SequenceRules):
         t = self.tracker.mission_time()
         return decision_inputs(position, self.obs, self.peers, t, fan_position=self.fan_position,
                                n_robots=self.config.mission.robots, first=first, decisions_made=self.decisions,
-                               warm_start=self.warm_start)
+                               warm_start=self.warm_start, memory=self.planner_memory)
 
     @property
     def raw_clock_ms(self) -> int | None:

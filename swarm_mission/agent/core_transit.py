@@ -70,6 +70,7 @@ class TransitRules:
             self._observe("on_model", self.sysid, e.inputs.mission_time, e.inputs.X, e.inputs.y, plan.hyper)
         self.summary.escapes += int(getattr(plan, "escaped", False))  # planner.optimizer = "algorithm1-escape"
         self.warm_start = plan.hyper
+        self.planner_memory = getattr(plan, "memory", None)  # planner.optimizer = "robust" (planning/robust.py)
         self.last_plan = plan
         self.plan_position = e.inputs.position  # the planned leg's start: the schedule's duration (core_sequence)
         self.last_plan_peers = sorted(p.vehicle for p in e.inputs.peer_plans)

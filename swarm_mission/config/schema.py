@@ -17,8 +17,8 @@ VARIANTS = ("bayes-swarm", "sync", "explorative", "no-penalty", "exhaustive")
 Variant = Literal["bayes-swarm", "sync", "explorative", "no-penalty", "exhaustive"]
 # "algorithm1-escape": Algorithm 1's solve, and the global search for a decision whose leg would be
 # shorter than one sample spacing (the literal solve's stall; docs/algorithm.md, "The optimizer")
-OPTIMIZERS = ("algorithm1", "global", "algorithm1-escape")
-Optimizer = Literal["algorithm1", "global", "algorithm1-escape"]
+OPTIMIZERS = ("algorithm1", "global", "algorithm1-escape", "robust")
+Optimizer = Literal["algorithm1", "global", "algorithm1-escape", "robust"]
 # σ_n² ≥ 1e-4 on unit-variance targets is σ_n ≥ 1e-2·std(y): MATLAB fitrgp's default SigmaLowerBound
 # (the paper's GP ran in MATLAB R2017b); the evidence and the measured sensitivity: docs/algorithm.md.
 NOISE_FLOOR_DEFAULT = 1e-6

@@ -39,20 +39,22 @@ class DecisionInputs:
     n_robots: int
     decision_index: int
     warm_start: Any = None
+    memory: Any = None  # the planner's memory from the robot's last Plan (``planner.optimizer = "robust"``)
 
 
 def decision_inputs(position: Point, observations: ObservationSet, peers: PeerTable, t: float, *,
                     fan_position: int, n_robots: int, first: bool, decisions_made: int,
-                    warm_start=None) -> DecisionInputs:
+                    warm_start=None, memory=None) -> DecisionInputs:
     X, y = observations.arrays()
     return DecisionInputs(position, X, y, tuple(peers.active_plans(t)), t, fan_position, n_robots,
-                          decision_index(first, decisions_made), warm_start)
+                          decision_index(first, decisions_made), warm_start, memory)
 
 
 def take_decision(planner: Callable[..., Any], inputs: DecisionInputs, params, rng: np.random.Generator,
                   clock: Callable[[], float] | None = None):
     """``planner`` (``plan_next_waypoint``'s signature) on ``inputs``: its Plan (or None: done)."""
     i = inputs
+    remembered = {} if i.memory is None else {"memory": i.memory}  # planners without memory never see the key
     return planner(i.position, i.X, i.y, list(i.peer_plans), params, i.mission_time, rng,
                    robot_index=i.fan_position, n_robots=i.n_robots, decision_index=i.decision_index,
-                   warm_start=i.warm_start, clock=clock)
+                   warm_start=i.warm_start, clock=clock, **remembered)

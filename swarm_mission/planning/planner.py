@@ -21,6 +21,7 @@ from .optimize import (Maximum, local_max_in_disk, local_max_on_circle, maximize
                        project_into_disk)
 from .params import LIPSCHITZ_ESTIMATE, PlannerParams
 from .pending import SigmaSpline, conditioned_model, sigma_grid_size
+from .robust import SearchMemory, leaves_no_trap
 
 
 @dataclass(frozen=True)
@@ -41,8 +42,11 @@ class Plan:
     pending_known: int = 0  # peers' pending samples before reduction
     clipped: bool = False  # Sync only: the leg had to be shortened to stay in the arena
     lipschitz: float | None = None  # the L the penalty used (planner.lipschitz, or its estimate)
-    optimizer: str = ""  # which acquisition search chose the waypoint ("algorithm1" or "global"); first decisions: planner.optimizer
-    escaped: bool = False  # "algorithm1-escape" only: line 8's solve stalled (``stalled``), the global search chose
+    optimizer: str = ""  # which acquisition search chose the waypoint ("algorithm1", "global", or "explore": the robust
+    # optimizer's explorative decision); first decisions: planner.optimizer
+    escaped: bool = False  # "algorithm1-escape": line 8's solve stalled (``stalled``), the global search chose;
+    # "robust": the decision was in a trap (planning/robust.py) and explored
+    memory: SearchMemory | None = None  # "robust" only: pass back as memory next time (planning/robust.py)
     hyper: GPHyper | None = None  # fitted GP hyperparameters: pass back as warm_start next time
     timings_ms: dict = field(default_factory=dict)
 
@@ -125,6 +129,19 @@ def model_argmax(gp: GaussianProcess, arena, best_observed: np.ndarray, grid: in
     return np.asarray(best_x, dtype=float)
 
 
+def least_known_point(gp: GaussianProcess, peer_plans, params: PlannerParams, grid: int = 41) -> np.ndarray:
+    """The node of a ``grid`` × ``grid`` lattice over the arena where σ — conditioned on every peer's
+    pending samples, as Σ is (Eq. knowledgeGain) — is largest: the least known place the swarm is
+    not already flying to."""
+    (x0, x1), (y0, y1) = params.arena
+    gx, gy = np.meshgrid(np.linspace(x0, x1, grid), np.linspace(y0, y1, grid))
+    nodes = np.column_stack([gx.ravel(), gy.ravel()])
+    diagonal = math.hypot(x1 - x0, y1 - y0)
+    everywhere, _, _ = conditioned_model(gp, peer_plans, nodes.mean(0), diagonal, params.speed, params.sensor_rate,
+                                         params.pending_merge)
+    return nodes[int(np.argmax(everywhere.std(nodes)))]
+
+
 # González et al. 2016 (batch BO by local penalization): if the estimate is ~0 (a flat model) use 10.
 LIPSCHITZ_FLAT_MODEL = 10.0
 
@@ -164,6 +181,11 @@ class Acquisition:
         self.penalize = params.variant != "no-penalty"
         self.peer_waypoints, self.peer_mean, self.peer_std = peer_waypoints, peer_mean, peer_std
 
+    def with_alpha(self, alpha: float) -> "Acquisition":
+        """The same terms weighted by another α (the robust optimizer's explorative decision: 0)."""
+        return Acquisition(self.position, self.x_star, self.sigma_field, alpha, self.params, self.peer_waypoints,
+                           self.peer_mean, self.peer_std, self.lipschitz)
+
     def terms(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         p = self.params
         omega = acq.source_seeking(x, self.x_star)
@@ -192,6 +214,7 @@ class Acquisition:
 
 
 ESCAPE_OPTIMIZER = "algorithm1-escape"
+ROBUST_OPTIMIZER = "robust"
 
 
 def stalled(waypoint, position, params: PlannerParams) -> bool:
@@ -215,6 +238,37 @@ def _global_search(objective, position, x_star, best_observed, params: PlannerPa
     # Seeds: the reachable point closest to x̄*, and to the best observation (Algorithm 1's x̂₀).
     return maximize_in_disk(objective, position, params.reach, params.arena, candidates=params.optimizer_candidates,
                             starts=params.optimizer_starts, seeds=np.vstack([x_star, best_observed]), rng=rng)
+
+
+@dataclass(frozen=True)
+class _Explored(Maximum):
+    """The explorative decision's maximum, with the objective it maximized (α = 0)."""
+
+    objective: "Acquisition" = None
+
+
+def _robust_search(objective: "Acquisition", position, x_star, best_observed, params: PlannerParams, rng,
+                   memory: SearchMemory, least_known: Callable[[], np.ndarray]
+                   ) -> tuple[Maximum, str, bool, SearchMemory]:
+    """The robust optimizer (planning/robust.py): line 8's solve unless the decision is in a trap,
+    then the explorative decision — Eq. mainObjectiveFunc with α = 0 (Bayes-Swarm-Explorative),
+    maximized by the global search; if that leg is a stall too (all within reach is known), a full leg
+    toward ``least_known()``. Returns (maximum, search, explored, the memory after it)."""
+    if not memory.exploring:
+        literal = _line8_solve(objective, position, best_observed, params)
+        waypoint = (float(literal.point[0]), float(literal.point[1]))
+        if leaves_no_trap(waypoint, position, memory, params.sample_spacing):
+            return literal, "algorithm1", False, memory
+    explorative = objective.with_alpha(0.0)
+    found = _global_search(explorative, position, x_star, best_observed, params, rng)
+    point = found.point
+    if math.dist((float(point[0]), float(point[1])), position) < params.sample_spacing:
+        # everything in reach is known (Σ ≈ 0 over the disk, the search returns the robot's own spot):
+        # a full leg toward the least known point of the arena instead
+        point = project_into_disk(least_known(), np.asarray(position, float), params.reach, params.arena)[0]
+    value = float(explorative(point.reshape(1, 2))[0])
+    explored = _Explored(point, value, found.evaluations + 1, found.clipped, explorative)
+    return explored, "explore", True, memory.trapped()
 
 
 @dataclass
@@ -242,21 +296,24 @@ def plan_next_waypoint(
     decision_index: int = 1,
     warm_start: GPHyper | None = None,
     clock: Callable[[], float] | None = None,
+    memory: SearchMemory | None = None,
 ) -> Plan:
     """takeDecision of Algorithm 1: the next waypoint of robot ``robot_index`` (1-based).
 
     ``X``, ``y``: every observation the robot knows (its own and its peers'); ``peer_plans``:
     the latest leg each peer announced (never the robot's own: peers are identified by sysid, and
     ``robot_index`` is only the robot's place in the first-decision fan); ``decision_index`` k_r
-    (0: takeFirstDecision).
+    (0: takeFirstDecision); ``memory``: the previous Plan's ``memory`` (``planner.optimizer = "robust"``).
     """
     return decide(position, X, y, peer_plans, params, mission_time, rng, robot_index=robot_index,
-                  n_robots=n_robots, decision_index=decision_index, warm_start=warm_start, clock=clock).plan
+                  n_robots=n_robots, decision_index=decision_index, warm_start=warm_start, clock=clock,
+                  memory=memory).plan
 
 
 def decide(position, X, y, peer_plans, params: PlannerParams, mission_time: float, rng: np.random.Generator, *,
            robot_index: int = 1, n_robots: int = 1, decision_index: int = 1, warm_start: GPHyper | None = None,
-           clock: Callable[[], float] | None = None) -> Decision | "_FirstDecision":
+           clock: Callable[[], float] | None = None, memory: SearchMemory | None = None
+           ) -> Decision | "_FirstDecision":
     watch = _Stopwatch(clock)
     X = np.asarray(X, dtype=float).reshape(-1, 2)
     y = np.asarray(y, dtype=float).ravel()
@@ -264,9 +321,13 @@ def decide(position, X, y, peer_plans, params: PlannerParams, mission_time: floa
     X, y = X[finite], y[finite]
     seen = X.shape[0]
     position = (float(position[0]), float(position[1]))
+    robust = params.optimizer == ROBUST_OPTIMIZER
+    if robust:
+        memory = (SearchMemory() if memory is None or decision_index == 0 else memory).after(y)
     if decision_index == 0 or seen < 2:
         waypoint = first_decision(position, robot_index, n_robots, params)
-        return _FirstDecision(Plan(waypoint, True, samples_seen=seen, optimizer=params.optimizer, hyper=warm_start, timings_ms=watch.finish()))
+        return _FirstDecision(Plan(waypoint, True, samples_seen=seen, optimizer=params.optimizer, hyper=warm_start,
+                                   memory=memory.remember(position) if robust else None, timings_ms=watch.finish()))
 
     Xd, yd = downsample(X, y, params.n_max)
     gp = fit_model(Xd, yd, params, warm_start)
@@ -301,11 +362,18 @@ def decide(position, X, y, peer_plans, params: PlannerParams, mission_time: floa
     best_observed = Xd[int(np.argmax(yd))]  # Algorithm 1 line 7: x̂₀
     if params.optimizer == "global":
         best, search = _global_search(objective, position, x_star, best_observed, params, rng), "global"
+        escaped = False
+    elif robust:
+        best, search, escaped, memory = _robust_search(
+            objective, position, x_star, best_observed, params, rng, memory,
+            lambda: least_known_point(gp, peers, params))
+        memory = memory.remember(position)
     else:
         best, search = _line8_solve(objective, position, best_observed, params), "algorithm1"
-    escaped = params.optimizer == ESCAPE_OPTIMIZER and stalled(best.point, position, params)
-    if escaped:  # the stall's signature: this one decision takes the global search instead
-        best, search = _global_search(objective, position, x_star, best_observed, params, rng), "global"
+        escaped = params.optimizer == ESCAPE_OPTIMIZER and stalled(best.point, position, params)
+        if escaped:  # the stall's signature: this one decision takes the global search instead
+            best, search = _global_search(objective, position, x_star, best_observed, params, rng), "global"
+    objective = best.objective if isinstance(best, _Explored) else objective
     watch.lap("optimize")
 
     omega, sigma, gamma = (float(v[0]) for v in objective.terms(best.point.reshape(1, 2)))
@@ -313,10 +381,10 @@ def decide(position, X, y, peer_plans, params: PlannerParams, mission_time: floa
         waypoint=(float(best.point[0]), float(best.point[1])),
         first_decision=False,
         x_star=(float(x_star[0]), float(x_star[1])),
-        alpha=alpha, omega=omega, sigma=sigma, gamma=gamma, acquisition=best.value,
+        alpha=objective.alpha, omega=omega, sigma=sigma, gamma=gamma, acquisition=best.value,
         samples_seen=seen, samples_used=Xd.shape[0], pending_used=pending_used, pending_known=pending_known,
         clipped=best.clipped, lipschitz=lipschitz, optimizer=search, escaped=escaped, hyper=gp.hyper_,
-        timings_ms=watch.finish(),
+        memory=memory if robust else None, timings_ms=watch.finish(),
     )
     return Decision(plan, objective, gp, conditioned, best)
 

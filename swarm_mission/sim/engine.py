@@ -55,7 +55,7 @@ from swarm_mission.planning.params import params_from_config
 from swarm_mission.types import Observation, Point
 
 from .exhaustive import LawnmowerPlanner
-from .metrics import mapping_error, median, percentile, relative_completion_time
+from .metrics import mapping_error, median, percentile, relative_completion_time, trap_step
 from .result import MissionResult, RobotSummary
 
 FOUND, END, DELIVER, ARRIVE, WAKE = 0, 1, 2, 3, 4  # tie order at one instant
@@ -86,6 +86,7 @@ class RobotState:
     decisions: int = 0
     escapes: int = 0  # Plan.escaped decisions (planner.optimizer = "algorithm1-escape")
     hyper: Any = None
+    memory: Any = None  # the planner's memory (Plan.memory), handed back at the next decision
     distance_done: float = 0.0  # over completed legs
     parked: bool = False
     path: list = field(default_factory=list)
@@ -94,6 +95,7 @@ class RobotState:
     waiting: set | None = None  # agent.decide_in_sequence: the peers ahead it waits for at its waypoint
     wait_serial: int = 0
     waits: int = 0
+    trap_run: tuple = (0, 0)  # the current (stall, cycle) run of its decision positions (metrics.trap_step)
 
 
 def simulate(
@@ -106,22 +108,27 @@ def simulate(
     mapping: str = "swarm",
     mapping_robots: int | None = None,
     max_events: int = 5_000_000,
+    abandon_after_trap: int = 0,
 ) -> MissionResult:
     """Run one mission described by ``config`` (robots, variant and seed come from it).
 
     ``planner`` defaults to ``plan_next_waypoint`` (for the exhaustive variant: the lawnmower);
     ``fit_model`` (for δ) defaults to ``planning.planner.fit_model``. ``mapping``: 'swarm' fits every
     robot's model at the end (or ``mapping_robots`` of them, evenly spread, plus the finder's),
-    'finder' only the finder's, 'none' skips δ.
+    'finder' only the finder's, 'none' skips δ. ``abandon_after_trap`` > 0 (sweeps only, to bound a
+    sweep's cost): end the mission as not found once every robot has been in a stall or a two-leg
+    cycle (``metrics.trap_step``) for that many decisions in a row (``MissionResult.abandoned``).
     """
     return MissionRun(config, planner=planner, observer=observer, clock=clock, fit_model=fit_model,
-                      mapping=mapping, mapping_robots=mapping_robots, max_events=max_events).run()
+                      mapping=mapping, mapping_robots=mapping_robots, max_events=max_events,
+                      abandon_after_trap=abandon_after_trap).run()
 
 
 class MissionRun:
     """One mission's mutable state; ``simulate`` is the way in."""
 
-    def __init__(self, config, *, planner, observer, clock, fit_model, mapping, mapping_robots, max_events):
+    def __init__(self, config, *, planner, observer, clock, fit_model, mapping, mapping_robots, max_events,
+                 abandon_after_trap: int = 0):
         if mapping not in MAPPING_MODES:
             raise ValueError(f"mapping must be one of {MAPPING_MODES}, got {mapping!r}")
         self.config = config
@@ -135,6 +142,8 @@ class MissionRun:
         self.observer = observer or NullObserver()
         self.clock = clock
         self.max_events = max_events
+        self.abandon_after_trap = abandon_after_trap
+        self.abandoned = False
         # the vehicles' homes: the seed's jitter, spread as the stub's vehicles stand (one rule, mission.starts)
         starts = robot_starts(config, self.n)
         self.exhaustive = self.variant == "exhaustive"
@@ -197,6 +206,9 @@ class MissionRun:
                 self.deliver(payload, self.robots[index - 1], t)
             elif kind == ARRIVE:
                 self.arrive(self.robots[index - 1], t)
+                if self.abandon_after_trap and self.all_trapped():
+                    self.abandoned = True
+                    return self.finish(t, finder=None)
             elif kind == WAKE:
                 self.wake(self.robots[index - 1], t, payload)
         # Every robot parked (the lawnmower paths are done) without finding the source.
@@ -206,6 +218,10 @@ class MissionRun:
         self.take_samples(robot, t)
         robot.distance_done += robot.leg.length
         robot.path.append((t, *robot.leg.end))
+        if len(robot.path) >= 2:
+            before_last = robot.path[-3][1:] if len(robot.path) >= 3 else None
+            robot.trap_run = trap_step(robot.trap_run, before_last, robot.path[-2][1:], robot.path[-1][1:],
+                                       self.params.sample_spacing)
         if self.sequencing and robot.decisions > 0:
             live = {p: due for p, due in robot.peer_next_s.items() if robot.peers.is_alive(p, t)}
             ahead = peers_ahead(robot.decision_s, robot.index, live, self.config.mission.horizon)
@@ -216,6 +232,9 @@ class MissionRun:
                 self.push(t + self.config.agent.sequence_wait_s, WAKE, robot.index, robot.wait_serial)
                 return
         self.decide(robot, t)
+
+    def all_trapped(self) -> bool:
+        return all(max(r.trap_run) >= self.abandon_after_trap for r in self.robots if not r.parked)
 
     def wake(self, robot: RobotState, t: float, serial: int) -> None:
         """The wait at the waypoint is over (the peers ahead planned, or sequence_wait_s passed)."""
@@ -228,7 +247,8 @@ class MissionRun:
     def decide(self, robot: RobotState, t: float) -> None:
         position = robot.leg.end
         inputs = decision_inputs(position, robot.knowledge, robot.peers, t, fan_position=robot.index, n_robots=self.n,
-                                 first=robot.decisions == 0, decisions_made=robot.decisions, warm_start=robot.hyper)
+                                 first=robot.decisions == 0, decisions_made=robot.decisions, warm_start=robot.hyper,
+                                 memory=robot.memory)
         X, y = inputs.X, inputs.y
         started = self.clock() if self.clock else None
         plan = take_decision(self.planner, inputs, self.params, robot.planner_rng, clock=self.clock)
@@ -247,6 +267,7 @@ class MissionRun:
                 self.planning_ms.append(float(ms))
                 self.samples_seen.append(int(plan.samples_seen or len(y)))
         robot.hyper = plan.hyper
+        robot.memory = getattr(plan, "memory", None)
         waypoint = fence_waypoint(plan.waypoint, self.world.arena, self.fence_margin)
         rate = self.config.mission.sensor_rate
         robot.leg = make_leg(position, waypoint, t, self.speed, min_duration=min_leg_duration(rate))
@@ -362,6 +383,7 @@ class MissionRun:
             messages_lost=self.messages["lost"], messages_out_of_range=self.messages["out_of_range"],
             events=self.events, per_robot=summaries, planning_ms=self.planning_ms, samples_seen=self.samples_seen,
             optimizer="lawnmower" if self.exhaustive else self.params.optimizer,
+            abandoned=self.abandoned,
         )
         self.observer.on_mission_end(result)
         return result

@@ -49,3 +49,28 @@ def interquartile(values: Sequence[float]) -> tuple[float, float] | None:
 def success_rate(found: Sequence[bool]) -> float | None:
     found = list(found)
     return sum(bool(f) for f in found) / len(found) if found else None
+
+
+# --- stalls and cycles (the world suite's judge of a planner; independent of the robust optimizer's rule) ---
+
+def trap_step(run: tuple[int, int], before_last, last, new, spacing: float) -> tuple[int, int]:
+    """One more decision position ``new`` after ``last`` (and ``before_last``, or None): the current
+    (stall, cycle) run lengths in decisions.
+
+    A stall: the leg last → new is shorter than one sample spacing (the waypoints stay within one
+    spacing). A two-leg cycle: the leg is long but ``new`` is within one spacing of ``before_last``
+    (there and back)."""
+    stall, cycle = run
+    short = math.dist(last, new) < spacing
+    back = (not short) and before_last is not None and math.dist(before_last, new) < spacing
+    return (stall + 1 if short else 0, cycle + 1 if back else 0)
+
+
+def longest_traps(points: Sequence, spacing: float) -> tuple[int, int]:
+    """The longest stall and the longest two-leg cycle (in decisions) along one robot's successive
+    decision positions ``points`` ((x, y) each)."""
+    run, longest = (0, 0), [0, 0]
+    for i in range(1, len(points)):
+        run = trap_step(run, points[i - 2] if i >= 2 else None, points[i - 1], points[i], spacing)
+        longest = [max(longest[0], run[0]), max(longest[1], run[1])]
+    return longest[0], longest[1]

@@ -50,12 +50,13 @@ class MissionResult:
     wall_s: float | None = None  # filled in by the shell that ran it
     optimizer: str = ""  # planner.optimizer ("algorithm1", "global", "algorithm1-escape"), "lawnmower" for the baseline
     escapes: int = 0  # all robots: decisions whose stalled line-8 solve was replaced by the global search
+    abandoned: bool = False  # ended early: every robot in a stall or cycle (simulate's abandon_after_trap)
 
     SUMMARY_KEYS = (
         "config", "variant", "optimizer", "seed", "robots", "found", "t_found", "tau", "t_idealized", "t_end", "finder",
         "mapping_rmse", "mapping_rmse_finder", "mapping_robots", "decisions", "escapes", "planning_ms_median",
         "planning_ms_p95", "max_samples", "distance_m_mean", "messages_sent", "messages_delivered",
-        "messages_lost", "messages_out_of_range", "events", "wall_s",
+        "messages_lost", "messages_out_of_range", "events", "wall_s", "abandoned",
     )
 
     def summary(self) -> dict:

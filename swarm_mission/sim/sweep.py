@@ -33,6 +33,7 @@ class MissionSpec:
     label: str = ""  # free text carried into the result (e.g. the case name)
     keep_paths: bool = True
     row: str = ""  # the table row this mission belongs to (e.g. "bayes-swarm/global"); default the variant
+    abandon_after_trap: int = 0  # simulate's: end a mission whose robots are all trapped this long (0: never)
 
     def all_overrides(self) -> list[str]:
         return [*self.overrides, f"planner.variant={self.variant}", f"mission.seed={self.seed}",
@@ -50,7 +51,7 @@ def run_spec(spec: MissionSpec) -> dict:
     planner = resolve(spec.planner) if spec.planner else None
     started = time.perf_counter()
     result = simulate(config, planner=planner, clock=time.perf_counter, mapping=spec.mapping,
-                      mapping_robots=spec.mapping_robots)
+                      mapping_robots=spec.mapping_robots, abandon_after_trap=spec.abandon_after_trap)
     result.wall_s = time.perf_counter() - started
     data = result.to_dict(with_paths=spec.keep_paths)
     data["label"] = spec.label or config.name

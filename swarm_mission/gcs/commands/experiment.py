@@ -1,5 +1,5 @@
-"""``swarm-mission experiment {table1,scaling,perturb}``: the paper's experiments as mission sweeps, and
-how stable one seed's τ is (perturb)."""
+"""``swarm-mission experiment {table1,scaling,worlds,perturb}``: the paper's experiments as mission sweeps,
+the world suite that judges optimizers (worlds), and how stable one seed's τ is (perturb)."""
 
 from __future__ import annotations
 
@@ -99,6 +99,33 @@ def register(subparsers) -> None:
     scaling.add_argument("--seeds-at", type=_size_seeds, default={}, metavar="SIZE=K,...",
                          help="seeds for some sizes instead of --seeds (e.g. 100=2)")
     scaling.set_defaults(func=run_scaling)
+
+    worlds = which.add_parser("worlds", help="the world suite: optimizers over random source-search worlds",
+                              description="Fly every optimizer over random multi-peak worlds (the source at the "
+                                          "field's maximum), robot counts and seeds, plus the paper's cases and the "
+                                          "drone case; report found rate, tau, decisions and stalls "
+                                          "(docs/experiments.md, 'The world suite').")
+    worlds.add_argument("--worlds", type=int, default=40, help="random worlds per scale (default 40)")
+    worlds.add_argument("--scales", type=_names(("drone", "case2")), default=["drone"], metavar="LIST",
+                        help="comma-separated world scales: drone (240 m), case2 (48 m) (default drone)")
+    worlds.add_argument("--robots", type=_sizes, default=[3, 5], metavar="LIST", help="swarm sizes (default 3,5)")
+    worlds.add_argument("--optimizers", type=_names(OPTIMIZERS), default=["algorithm1", "robust"], metavar="LIST",
+                        help="planner.optimizer values (default algorithm1,robust)")
+    worlds.add_argument("--seeds", type=_seed_list, default=[0], metavar="LIST", help="mission seeds (default 0)")
+    worlds.add_argument("--named", type=_names(("case1", "case2", "case2-drone", "none")),
+                        default=["case1", "case2", "case2-drone"], metavar="LIST",
+                        help="named members flown as their configs are (default case1,case2,case2-drone; none)")
+    worlds.add_argument("--suite-seed", type=int, default=0, help="the seed the worlds are drawn from (default 0)")
+    worlds.add_argument("--abandon-after", type=int, default=30, metavar="K",
+                        help="end a mission as not found once every robot has been in a stall or cycle for K "
+                             "decisions (default 30; 0: fly to T_max)")
+    worlds.add_argument("--workers", type=int, default=1, help="processes in the local pool (default 1: in-process)")
+    worlds.add_argument("--dask", metavar="ADDRESS", help="run the missions on this Dask scheduler (default: none)")
+    worlds.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a config key in every mission (repeatable)")
+    worlds.add_argument("--json", metavar="PATH", help="write the record here")
+    worlds.add_argument("--quiet", action="store_true", help="no progress bar")
+    worlds.set_defaults(func=run_worlds)
 
     perturb = which.add_parser("perturb", help="how far each seed's tau moves when the starts move by sigma",
                                description="Fly each seed again with every start moved by N(0, sigma^2) per axis "
@@ -211,6 +238,32 @@ def run_scaling(args) -> int:
                 seeds_at=args.seeds_at, **_provenance())
     print((Path(args.out) / "scaling.md").read_text())
     print(f"wrote {args.out}/scaling.csv, scaling.md, scaling.json{'' if args.no_plots else ', scaling_*.png'}")
+    return 0
+
+
+def run_worlds(args) -> int:
+    import json
+
+    from swarm_mission.sim.sweep import make_executor, run_sweep
+    from swarm_mission.sim.world_suite import SuiteSpec, build_record, markdown_rows, mission_specs, named_rows
+
+    if args.worlds < 0 or args.abandon_after < 0:
+        print("swarm-mission experiment worlds: --worlds and --abandon-after must be >= 0", file=sys.stderr)
+        return 2
+    named = tuple(n for n in args.named if n != "none")
+    suite = SuiteSpec(args.worlds, tuple(args.scales), tuple(args.robots), tuple(args.optimizers), tuple(args.seeds),
+                      named, args.suite_seed, args.abandon_after, tuple(args.overrides))
+    specs = mission_specs(suite)
+    with make_executor(args.workers, args.dask) as executor:
+        results = run_sweep(specs, executor, description="worlds", progress=not args.quiet)
+    record = build_record(suite, specs, results, {"command": _command_line(), **_provenance()})
+    print("\n".join(markdown_rows(record)))
+    if named:
+        print()
+        print("\n".join(named_rows(record)))
+    if args.json:
+        Path(args.json).write_text(json.dumps(record, indent=1) + "\n")
+        print(f"wrote {args.json}")
     return 0
 
 

@@ -1,0 +1,117 @@
+"""planner.optimizer = "robust" (planning/robust.py): line 8 wherever it leaves no trap, the explorative
+decision in a stall or a return, and the memory that keeps a robot out of the trap until the swarm's
+best sample improves."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from swarm_mission.planning.planner import decide, plan_next_waypoint
+from swarm_mission.planning.robust import RECENT, SearchMemory, leaves_no_trap
+
+from test_algorithm1 import plan_of, stall_scene
+from test_planner import case1_params, scene
+
+
+def robust(params):
+    return replace(params, optimizer="robust")
+
+
+def test_memory_explores_until_the_best_sample_improves():
+    memory = SearchMemory().after(np.array([0.1, 0.5]))
+    assert memory.best_value == 0.5 and not memory.exploring
+    trapped = memory.trapped()
+    assert trapped.after(np.array([0.1, 0.5, 0.4])).exploring  # nothing better: still in the trap
+    assert not trapped.after(np.array([0.1, 0.5, 0.6])).exploring  # a better sample: line 8 again
+    assert trapped.after(np.array([])).exploring
+
+
+def test_memory_keeps_the_last_decision_positions():
+    memory = SearchMemory()
+    for i in range(RECENT + 3):
+        memory = memory.remember((float(i), 0.0))
+    assert memory.recent == tuple((float(i), 0.0) for i in range(3, RECENT + 3))
+
+
+def test_a_stall_and_a_return_are_traps_a_leg_elsewhere_is_not():
+    memory = SearchMemory(recent=((0.0, 0.0), (5.0, 5.0)))
+    assert not leaves_no_trap((1.05, 1.0), (1.0, 1.0), memory, 0.1)  # a stall: less than one spacing
+    assert not leaves_no_trap((0.05, 0.0), (1.0, 1.0), memory, 0.1)  # back to a recent decision position
+    assert leaves_no_trap((2.0, 1.0), (1.0, 1.0), memory, 0.1)
+
+
+@settings(max_examples=6, deadline=None)
+@given(seed=st.integers(0, 10**6), t=st.floats(0.0, 100.0),
+       variant=st.sampled_from(["bayes-swarm", "sync", "explorative", "no-penalty"]))
+def test_robust_keeps_every_literal_waypoint_that_leaves_no_trap(seed, t, variant):
+    """Where line 8 works the robust optimizer is line 8, bit for bit (the paper's bias toward x̂₀)."""
+    X, y, plans, pos = scene(seed)
+    params = case1_params(variant=variant)
+    literal = plan_of(pos, X, y, plans, params, t, seed)
+    plan = decide(pos, X, y, plans, robust(params), t, np.random.default_rng(seed), decision_index=2,
+                  memory=SearchMemory()).plan
+    if math.dist(literal, pos) >= params.sample_spacing:
+        assert plan.waypoint == literal and plan.optimizer == "algorithm1" and not plan.escaped
+        assert not plan.memory.exploring
+    else:
+        assert plan.escaped and plan.optimizer == "explore" and plan.memory.exploring
+    assert plan.memory.recent[-1] == pos
+
+
+@pytest.mark.parametrize("t", [10.0, 90.0])
+def test_a_stall_is_left_by_the_explorative_decision(t):
+    """At x̂₀, a local maximum of the acquisition, line 8 stays put; the robust optimizer flies a full
+    leg out to the unsampled ring, with α = 0 even late in the mission (where "global" hovers)."""
+    X, y, pos = stall_scene()
+    params = case1_params()
+    assert math.dist(plan_of(pos, X, y, [], params, t), pos) < params.sample_spacing
+    plan = plan_next_waypoint(pos, X, y, [], robust(params), t, np.random.default_rng(0), decision_index=3)
+    assert plan.escaped and plan.optimizer == "explore" and plan.alpha == 0.0
+    assert math.dist(plan.waypoint, pos) > 0.9 * params.reach
+    assert plan.memory.exploring
+    explorative = plan_next_waypoint(pos, X, y, [], replace(params, variant="explorative", optimizer="global"), t,
+                                     np.random.default_rng(0), decision_index=3)
+    assert plan.waypoint == explorative.waypoint  # the paper's Bayes-Swarm-Explorative decision, global search
+
+
+def test_a_return_to_a_recent_position_is_refused():
+    """The two-leg cycle: line 8 wants the robot back where it decided a leg ago."""
+    X, y, plans, pos = scene(5)
+    params = case1_params()
+    literal = plan_of(pos, X, y, plans, params)
+    memory = SearchMemory().after(y).remember(literal)
+    plan = decide(pos, X, y, plans, robust(params), 30.0, np.random.default_rng(0), decision_index=2,
+                  memory=memory).plan
+    assert plan.escaped and plan.optimizer == "explore" and plan.memory.exploring
+    explorative = plan_next_waypoint(pos, X, y, plans, replace(params, variant="explorative", optimizer="global"),
+                                     30.0, np.random.default_rng(0), decision_index=2)
+    assert plan.waypoint == explorative.waypoint
+
+
+def test_exploring_lasts_until_a_better_sample_then_line_8_is_back():
+    X, y, plans, pos = scene(7)
+    params = robust(case1_params())
+    exploring = SearchMemory().after(y).trapped()
+    plan = decide(pos, X, y, plans, params, 30.0, np.random.default_rng(0), decision_index=2, memory=exploring).plan
+    assert plan.escaped and plan.memory.exploring
+    better = np.append(y, y.max() + 0.1)
+    X2 = np.vstack([X, [[0.3, 0.3]]])
+    plan = decide(pos, X2, better, plans, params, 30.0, np.random.default_rng(0), decision_index=2,
+                  memory=plan.memory).plan
+    literal = plan_of(pos, X2, better, plans, case1_params())
+    if math.dist(literal, pos) >= params.sample_spacing and all(
+            math.dist(literal, p) >= params.sample_spacing for p in exploring.recent):
+        assert not plan.escaped and plan.waypoint == literal and not plan.memory.exploring
+
+
+def test_first_decision_starts_the_memory_and_other_optimizers_have_none():
+    X, y, plans, pos = scene(2)
+    first = plan_next_waypoint(pos, X[:1], y[:1], [], robust(case1_params()), 0.0, np.random.default_rng(0),
+                               decision_index=0)
+    assert first.first_decision and first.memory.recent == (pos,)
+    plan = plan_next_waypoint(pos, X, y, plans, case1_params(), 30.0, np.random.default_rng(0), decision_index=2)
+    assert plan.memory is None
