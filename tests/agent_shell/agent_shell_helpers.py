@@ -74,3 +74,23 @@ class open_link:
     async def __aexit__(self, *exc):
         self.rx.cancel()
         self.link.close()
+
+
+def assert_search_ended(summaries, t_max: float) -> bool:
+    """Every agent ended its search as a search ends, by FOUND or by T_max, and they agree; whether the
+    source was found is the planner's outcome (chaotic: it flips on centimetres of a sample's position),
+    so the mechanics tests take either. With a find, every agent that ended with it names a finder that
+    detected the source itself, at a mission time inside (0, T_max); an agent that reached T_max instead
+    did so only because the find came within a second of T_max (its FOUND still in flight). Returns
+    whether the source was found."""
+    lines = [s.one_line() for s in summaries]
+    for s in summaries:
+        assert s.found or s.reason == "T_max reached", lines
+    finders = {s.sysid for s in summaries if s.found and s.found_by == s.sysid}
+    assert all(s.found_by in finders for s in summaries if s.found), lines  # no FOUND but a real finder's
+    for s in summaries:
+        if s.sysid in finders:
+            assert s.t_found is not None and 0 < s.t_found < t_max, lines
+    if finders and not all(s.found for s in summaries):
+        assert min(s.t_found for s in summaries if s.sysid in finders) > t_max - 1.0, lines
+    return bool(finders)

@@ -1,5 +1,6 @@
-"""Three agents fly Case 1 against the real sitl_stub over UDP, to FOUND and down, while a fourth radio
-port lies and garbage hits the agents' own sockets. Their observation sets must agree sample by sample."""
+"""Three agents fly Case 1 against the real sitl_stub over UDP, to the mission's end (FOUND or T_max:
+the planner's outcome, not asserted here) and down, while a fourth radio port lies and garbage hits
+the agents' own sockets. Their observation sets must agree sample by sample."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ from swarm_mission.observe.base import RecordingObserver
 from swarm_mission.protocol import tunnel
 from swarm_mission.types import Observation
 
-from agent_shell_helpers import case1, run_in_loop, specs_for
+from agent_shell_helpers import assert_search_ended, case1, run_in_loop, specs_for
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
@@ -76,7 +77,7 @@ def observation_map(agent_obs: list[Observation]) -> dict:
 
 
 @pytest.mark.timeout(150)
-def test_three_agents_fly_case1_to_found_and_land(make_stub, tmp_path):
+def test_three_agents_fly_case1_to_the_end_and_land(make_stub, tmp_path):
     config = case1(3)
     stub = make_stub(config, speedup=20.0, vehicles=4)
     specs = specs_for(stub, config, journal_dir=tmp_path)
@@ -93,7 +94,6 @@ def test_three_agents_fly_case1_to_found_and_land(make_stub, tmp_path):
     for s in summaries:
         assert not s.error, s.error
         assert s.final_phase == "done" and s.success, s.one_line()
-        assert s.found
         assert s.decisions >= 3 and s.observations_own > 10
         assert s.commands["rejected"] == 0 and s.commands["accepted"] >= 5, (s.sysid, s.commands)  # which one, if any
         assert s.planning["count"] - s.decisions in (0, 1)  # a plan may finish after the mission ended
@@ -102,12 +102,9 @@ def test_three_agents_fly_case1_to_found_and_land(make_stub, tmp_path):
         assert s.peer_samples_implausible > 0
         assert s.autopilot_link["bad_data"] > 0 and s.autopilot_link["other_systems"] > 0
         assert s.errors == 0
-    # Two vehicles may detect the source before either hears the other's FOUND: both are finders.
-    finders = {s.sysid for s in summaries if s.found_by == s.sysid}
-    assert finders and all(s.found_by in finders for s in summaries)
-    for s in summaries:
-        if s.sysid in finders:
-            assert 0 < s.t_found < config.mission.t_max
+    # Ended by FOUND (two vehicles may detect the source before either hears the other's FOUND: both
+    # are finders; every agent names one) or by T_max, all alike.
+    found = assert_search_ended(summaries, config.mission.t_max)
     for sysid in (1, 2, 3):
         v = stub.vehicle_state(sysid)
         assert v["landed"] and not v["armed"], v
@@ -137,7 +134,8 @@ def test_three_agents_fly_case1_to_found_and_land(make_stub, tmp_path):
 
     # The observer saw the mission: transitions, observations, plans, the find, the end.
     kinds = {kind for kind, _ in observer.events}
-    assert {"state", "observation", "plan", "message", "found", "mission_end", "event"} <= kinds
+    assert {"state", "observation", "plan", "message", "mission_end", "event"} <= kinds
+    assert ("found" in kinds) == found
     assert len(observer.of("mission_end")) == 3
 
 

@@ -114,6 +114,7 @@ def test_a_killed_instance_is_reported_and_the_others_fly_on(tmp_path, binary):
 FOUND_SEEDS = (0, 1, 2)  # the full stack with the global search found 2/3 and 3/3 of these under lockstep
 
 
+@pytest.mark.outcome
 @pytest.mark.timeout(2000)
 def test_the_global_optimizer_finds_the_source_on_the_firmware(tmp_path, binary):
     """The robust configuration (planner.optimizer = "global") finds the source within case2-drone's

@@ -48,6 +48,7 @@ def full_stack(out: Path, seed: int, base_port: int) -> dict:
     return json.loads((out / "summary.json").read_text())
 
 
+@pytest.mark.outcome
 @pytest.mark.slow
 @pytest.mark.timeout(480)
 def test_case1_full_stack_matches_the_fast_simulator(tmp_path):

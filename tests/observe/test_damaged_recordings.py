@@ -91,6 +91,7 @@ def agents_folder(tmp_path, paths):
     return tmp_path
 
 
+@pytest.mark.outcome
 def test_a_run_folder_without_a_top_level_recording_reads_its_agents_files(per_agent, tmp_path, capsys):
     _, paths, _, result = per_agent
     run = agents_folder(tmp_path, paths)

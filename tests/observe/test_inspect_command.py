@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import shutil
 
+import pytest
+
 from swarm_mission.gcs.cli import main
 
 
@@ -14,6 +16,7 @@ def inspect_json(path, capsys) -> dict:
     return json.loads(capsys.readouterr().out)
 
 
+@pytest.mark.outcome
 def test_inspect_reports_vehicles_found_and_finder(fastsim_recording, capsys):
     result = fastsim_recording.result
     data = inspect_json(fastsim_recording.rrd, capsys)
@@ -35,6 +38,7 @@ def test_inspect_a_run_folder_reads_summary_json(fastsim_recording, capsys):
     assert data["summary"]["finder"] == data["finder"]
 
 
+@pytest.mark.outcome
 def test_inspect_reads_per_agent_files_together(fastsim_recording, tmp_path, capsys):
     # A folder without mission.rrd: its *.rrd files are one mission's per-agent files.
     shutil.copy(fastsim_recording.rrd, tmp_path / "agent1.rrd")
@@ -42,6 +46,7 @@ def test_inspect_reads_per_agent_files_together(fastsim_recording, tmp_path, cap
     assert data["files"] == [str(tmp_path / "agent1.rrd")] and data["found"] is True
 
 
+@pytest.mark.outcome
 def test_inspect_prints_a_readable_report(fastsim_recording, capsys):
     capsys.readouterr()
     assert main(["inspect", str(fastsim_recording.rrd)]) == 0

@@ -137,6 +137,7 @@ def test_connect_with_no_viewer_listening_is_one_line_not_a_wait():
     assert url is None and "no viewer listening" in why
 
 
+@pytest.mark.outcome
 @pytest.mark.parametrize("spec", ["spawn", "connect=DEAD"])
 def test_fastsim_with_no_viewer_runs_to_its_end_and_writes_its_file(tmp_path, spec):
     import os

@@ -63,6 +63,7 @@ def test_observations_are_every_sample_coloured_by_value(recording, fastsim_reco
         assert len({c[0] for c in colors.values}) > 3  # the colour follows the value
 
 
+@pytest.mark.outcome
 def test_found_event_names_the_finder(recording, fastsim_recording):
     result = fastsim_recording.result
     found = [e for e in read_events(recording) if e.kind == "found"]

@@ -76,6 +76,7 @@ def test_ground_station_events_join_the_merged_event_log(per_agent, tmp_path):
     assert [(e.t, e.text, e.vehicle, e.level) for e in events] == [(pytest.approx(12.5), text, 2, "WARN")]
 
 
+@pytest.mark.outcome
 def test_merge_puts_every_agent_on_the_swarms_clock_and_the_swarms_figures(per_agent, tmp_path):
     """Issue 13: inspect and the PNG said t_found on the finder's own clock (from its own takeoff)
     and decisions = the finder's own, while summary.json said the swarm's."""
@@ -143,6 +144,7 @@ def test_merge_moves_each_vehicles_rows_by_its_own_offset(per_agent, shifted):
     assert [e.t for e in lockstep] == [pytest.approx(2.0)]
 
 
+@pytest.mark.outcome
 def test_a_shifted_merge_reads_back_on_one_clock_without_adding_the_offsets_again(per_agent, shifted):
     _, paths, _, _ = per_agent
     out, _ = shifted
@@ -163,6 +165,7 @@ def test_a_shifted_merge_reads_back_on_one_clock_without_adding_the_offsets_agai
     assert [e.t for e in report.events] == sorted(e.t for e in report.events)
 
 
+@pytest.mark.outcome
 def test_an_older_merge_without_the_applied_flag_is_shifted_when_read(per_agent, tmp_path):
     """Files merged before the merge shifted the data carry only the offsets: the reader adds them."""
     from rerun import AnyValues

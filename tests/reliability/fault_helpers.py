@@ -105,6 +105,36 @@ def radio_loss(summary: dict) -> tuple[int, int]:
     return sum(v["lost"] for v in links), sum(v["sent"] - v["out_of_range"] for v in links)
 
 
+SEARCH_ENDINGS = ("source_detected", "peer_found", "t_max")  # the journal's `ending` why of a search that ran out
+
+
+def assert_search_ended(run_dir: Path, sysids, t_max: float, summary: dict | None = None, lossless: bool = True) -> bool:
+    """Each agent in ``sysids`` ended its search as a search ends: its own detection, a peer's FOUND, or
+    T_max (one ``ending`` record in its journal, its summary agreeing). Whether the source was found is
+    the planner's outcome, which flips on centimetres of one sample's position; the mechanics tests
+    take either. With a find, every agent that ended on a FOUND names a finder among ``sysids`` whose
+    own detection ended its search inside (0, T_max), and so does ``summary`` (summary.json). On a
+    lossless radio an agent reaches T_max beside a find only if the find came within a second of it
+    (the FOUND still in flight); on a lossy one it may also have lost every repeat. Returns whether the
+    source was found."""
+    endings = {s: [r["why"] for r in of_kind(journal(run_dir, s), "ending")] for s in sysids}
+    assert all(len(e) == 1 and e[0] in SEARCH_ENDINGS for e in endings.values()), endings
+    agents = {s: agent_summary(run_dir, s) for s in sysids}
+    finders = {s for s in sysids if endings[s] == ["source_detected"]}
+    for s, a in agents.items():
+        assert a["found"] == (endings[s] != ["t_max"]) and (not a["found"] or a["found_by"] in finders), \
+            (s, endings[s], a["found"], a["found_by"], finders)
+    for s in finders:
+        assert 0 < agents[s]["t_found"] < t_max, (s, agents[s]["t_found"])
+    if finders and lossless:
+        late = [s for s in sysids if endings[s] == ["t_max"]]
+        assert not late or min(agents[s]["t_found"] for s in finders) > t_max - 1.0, (late, endings)
+    if summary is not None:
+        assert summary["found"] == bool(finders) and (not finders or summary["finder"] in finders), \
+            (summary["found"], summary["finder"], finders)
+    return bool(finders)
+
+
 # ---------------------------------------------------------------- running a mission
 
 

@@ -6,14 +6,17 @@ orchestrator's summary.json, each agent's journal and summary, the merged record
 
 Timeouts only catch hangs: a loaded or slow host costs wall time, never sim time. Lockstep is on (the default): the stub's clock holds while an agent decides, so planning wall
 time and the host's load do not leak into sim time, and faults are scheduled in mission time
-(``at_mission``) where the fault is about the mission. The assertions are still about outcomes
-(found or not, who, counts, orderings, windows a few seconds wide), not tight timings. Each test prints its measured outcome as a ``FAULT-MATRIX`` line
+(``at_mission``) where the fault is about the mission. The assertions are about what the fault does
+(counts, orderings, windows a few seconds wide), not tight timings, and not about the search's outcome:
+whether the source is found is the planner's (chaotic) business, so each search may end by FOUND or by
+T_max (``assert_search_ended``). Each test prints its measured outcome as a ``FAULT-MATRIX`` line
 (``pytest -s``; ``FAULT_MATRIX_OUT=file.jsonl`` also collects them).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import re
 import signal
 import statistics
@@ -23,13 +26,16 @@ import time
 
 import pytest
 
-from fault_helpers import (FAST_RETURN, Processes, Run, agent_summary, free_base_port, journal, mission_starts_sim,
-                           observation_keys, of_kind, plan_delays, radio_loss, report, swarm_mission_cli, wait_for)
+from fault_helpers import (CASE1, FAST_RETURN, Processes, Run, agent_summary, assert_search_ended, free_base_port,
+                           journal, mission_starts_sim, observation_keys, of_kind, plan_delays, radio_loss, report,
+                           swarm_mission_cli, wait_for)
 from sitl_stub.control import request
+from swarm_mission.config import load_config
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 SPEEDUP = 10.0
+T_MAX = load_config(CASE1).mission.t_max
 
 
 def _plans(run_dir, sysid):
@@ -57,9 +63,10 @@ KILL_AT_MISSION_S = 12.0  # every agent has made two or three decisions (legs of
 
 
 @pytest.mark.timeout(360)
-def test_two_of_five_vehicles_killed_the_rest_find_the_source_and_the_dead_plans_expire(tmp_path):
+def test_two_of_five_vehicles_killed_the_rest_fly_on_and_the_dead_plans_expire(tmp_path):
     """Vehicles 4 and 5 die (stub ``kill``, ``[[faults]] at_mission``) 12 s into the mission, after
-    every agent's first decisions. The three survivors find the source. In their journals (``plan``
+    every agent's first decisions. The three survivors search on to the end (FOUND by one of them, or
+    T_max) and land. In their journals (``plan``
     records list the peers whose plans each decision used) a dead peer's plan shapes their
     decisions before the kill and while it has been silent for less than ``agent.peer_timeout_s``,
     and none after that. Under lockstep no hold outlives a dead vehicle."""
@@ -68,15 +75,15 @@ def test_two_of_five_vehicles_killed_the_rest_find_the_source_and_the_dead_plans
     faults = ", ".join(f'{{kind="kill", vehicle={d}, at_mission={KILL_AT_MISSION_S:g}}}' for d in dead)
     # the dead vehicles' agents hold (their autopilot link is gone for good) until the orchestrator
     # ends the mission at T_max + end_grace_sim_s and stops them (SIGTERM: an RTL that cannot go out)
-    # about dead vehicles, not the optimizer: the literal Algorithm 1 solve can stall the three
-    # survivors at the local peak (1.559, 0.752) until T_max (docs/algorithm.md, "Known stall"; seen in
-    # a fresh-clone CI run at a3ac736, all three there from t ≈ 30 s)
+    # about dead vehicles, not the optimizer: the survivors' search may end by FOUND or at T_max (the
+    # literal Algorithm 1 solve can stall them at the local peak (1.559, 0.752); docs/algorithm.md,
+    # "Known stall"); either way they decide on well past the dead plans' expiry
     run = Run(out, vehicles=5, speedup=SPEEDUP, overrides=[f"agent.peer_timeout_s={PEER_TIMEOUT_S:g}",
-                                                           f"faults=[{faults}]", "planner.optimizer=global"],
+                                                           f"faults=[{faults}]"],
               end_grace_sim_s=45.0, stop_grace_s=20.0)
     s = run.run()
 
-    assert s["found"] and s["finder"] in alive, (s["found"], s["finder"], s["notes"])
+    assert_search_ended(out, alive, T_MAX, summary=s)  # and a find is by a survivor
     for sysid in alive:
         v = _vehicle(s, sysid)
         assert v["final_state"] == "done" and v["success"] and v["exit_code"] == 0, v
@@ -141,16 +148,18 @@ def test_two_of_five_vehicles_killed_the_rest_find_the_source_and_the_dead_plans
 
 @pytest.mark.timeout(360)
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_radio_loss_30_percent_with_half_a_second_latency_still_finds_the_source(tmp_path, seed):
-    """The same seed lossless and with radio.loss = 0.3, radio.latency_s = 0.5: found both times;
-    the stub lost about 30 % of the packets, and plans reached the peers 0.5 s (sim) later."""
+def test_radio_loss_30_percent_with_half_a_second_latency_loses_and_delays_but_the_swarm_shares(tmp_path, seed):
+    """The same seed lossless and with radio.loss = 0.3, radio.latency_s = 0.5: the stub lost about
+    30 % of the packets, plans reached the peers 0.5 s (sim) later, peers' samples still arrived and
+    every search ended as a search ends (FOUND, or T_max; a vehicle that lost every FOUND repeat
+    searches on to T_max)."""
     seeds = [f"mission.seed={seed}", f"sitl.seed={seed}"]
     runs = {}
     for name, radio in (("lossless", []), ("lossy", ["radio.loss=0.3", "radio.latency_s=0.5"])):
         out = tmp_path / name
         s = Run(out, vehicles=5, speedup=SPEEDUP, overrides=[*seeds, *radio]).run()
-        assert s["found"], f"{name}, seed {seed}: not found ({s['ended_by']})"
         assert not s["crashed_agents"], s["notes"]
+        assert_search_ended(out, range(1, 6), T_MAX, summary=s, lossless=not radio)
         for v in s["per_vehicle"]:
             assert v["final_state"] == "done" and v["success"], v
             assert v["observations"] > v["observations_own"]  # peers' samples arrived
@@ -252,17 +261,32 @@ def test_frozen_autopilot_link_with_on_link_loss_rtl_returns_and_lands(tmp_path)
 
 # ------------------------------------------------------------------------------------------ 4
 
+# The restarted agent must rejoin a mission that is still on, or it has nothing to resume (in one CI
+# run the swarm had found the source before it was back: no new sample). No robot can detect the
+# source before it has flown from the start to within the detection radius at V: 29.2 s of Case 1.
+# The kill comes after the 3rd decision (t <= 10 s plus two samples), then 1 s of wall passes and a
+# new process starts (1–3 s of wall to import and connect on the shared 2-core machine under load):
+# at 2x that is 4–8 s of sim, a rejoin by about t = 20 s, 9 s of sim (4.5 s of wall) before the
+# earliest find. The test asserts that margin instead of hoping for it. (At 10x the same 2–4 s of
+# wall were 20–40 s of sim: the rejoin raced the find.)
+RESTART_SPEEDUP = 2.0
 
-@pytest.mark.timeout(360)
+
+@pytest.mark.timeout(420)
 def test_agent_process_killed_and_restarted_resumes_from_its_journal(tmp_path):
     """The CLI, as a user runs it: ``sitl-stub`` and three ``swarm-mission agent`` processes.
-    Agent 2 is SIGKILLed mid-leg after three decisions and started again with the same journal 1 s (10 s
-    of sim) later. It resumes in the air; every sample it knew is still known, sample by sample;
-    its own samples not yet broadcast at the kill reach the peers; its sequence numbers carry on.
+    Agent 2 is SIGKILLed mid-leg after three decisions and started again with the same journal 1 s (2 s
+    of sim) later. It resumes in the air, before anyone can have found the source; every sample it
+    knew is still known, sample by sample; its own samples not yet broadcast at the kill reach the
+    peers; its sequence numbers carry on; the search then ends as a search ends (FOUND or T_max).
     (tests/agent_shell/test_restart.py checks the same in one process, on the agent's memory.)"""
+    config = load_config(CASE1)
+    world = config.world
+    earliest_find = (math.dist(world.start, world.source) - world.detection_radius - world.start_jitter_m) \
+        / config.mission.speed
     procs = Processes(tmp_path / "logs")
     base = free_base_port(3)
-    sets = [a for o in [*FAST_RETURN, "mission.robots=3", f"sitl.speedup={SPEEDUP:g}"] for a in ("--set", o)]
+    sets = [a for o in [*FAST_RETURN, "mission.robots=3", f"sitl.speedup={RESTART_SPEEDUP:g}"] for a in ("--set", o)]
     journals = {s: tmp_path / "agents" / str(s) for s in (1, 2, 3)}
 
     def agent_argv(s):
@@ -273,7 +297,7 @@ def test_agent_process_killed_and_restarted_resumes_from_its_journal(tmp_path):
 
     try:
         procs.start("stub", [sys.executable, "-m", "sitl_stub.cli", "--config", "configs/case1.toml", "--vehicles", "3",
-                             "--speedup", f"{SPEEDUP:g}", "--base-port", str(base), "--ground", "", *sets])
+                             "--speedup", f"{RESTART_SPEEDUP:g}", "--base-port", str(base), "--ground", "", *sets])
         assert wait_for(lambda: _ping(base - 1), 15), procs.log_text("stub")
         for s in (1, 2, 3):
             procs.start(f"agent-{s}", agent_argv(s))
@@ -297,8 +321,8 @@ def test_agent_process_killed_and_restarted_resumes_from_its_journal(tmp_path):
         state = request(base - 1, {"op": "state", "vehicle": 2})
         assert state["armed"] and not state["landed"] and state["mode"] == 4, state  # flying on in GUIDED
         procs.start("agent-2-restarted", agent_argv(2))
-        for name in ("agent-1", "agent-3", "agent-2-restarted"):
-            procs.procs[name].wait(90)
+        for name in ("agent-1", "agent-3", "agent-2-restarted"):  # T_max + the return: 130 s of sim, 65 s of wall
+            procs.procs[name].wait(150)
     finally:
         procs.stop_all()
     for name in ("agent-1", "agent-3", "agent-2-restarted"):
@@ -310,6 +334,11 @@ def test_agent_process_killed_and_restarted_resumes_from_its_journal(tmp_path):
     assert any(e.startswith("connected: GUIDED, armed, airborne") for e in a2["events"])  # no second takeoff
     after_records = journal(tmp_path, 2)
     after = observation_keys(after_records)
+    # it rejoined a mission still on: its first decision after the restart came well before any find
+    plans_after = of_kind(after_records, "plan")
+    assert len(plans_after) > plans_before, a2["events"]
+    rejoined = plans_after[plans_before]["t"]
+    assert rejoined < earliest_find - 3.0, (rejoined, earliest_find)
     # the journal kept what was there (up to a line torn by the kill), and the agent appended to it
     intact = before_bytes[: before_bytes.rfind(b"\n") + 1]
     assert path2.read_bytes().startswith(intact)
@@ -331,7 +360,8 @@ def test_agent_process_killed_and_restarted_resumes_from_its_journal(tmp_path):
             assert abs(px - x) < 1e-3 and abs(py - y) < 1e-3 and abs(pv - value) < 1e-3 * max(1, abs(value))
     for s in (1, 3):
         assert agent_summary(tmp_path, s)["success"]
-    report("agent process killed and restarted", samples_before=len(before), own_before=len(own_before),
+    assert_search_ended(tmp_path, (1, 2, 3), T_MAX)
+    report("agent process killed and restarted", rejoined_mission_t=rejoined, earliest_find_t=earliest_find, samples_before=len(before), own_before=len(own_before),
            own_unsent_at_kill=len(unsent), samples_after=len(after), decisions_before=plans_before,
            decisions_after=a2["decisions"], found=a2["found"], found_by=a2["found_by"], torn_bytes=len(before_bytes) - len(intact))
 
@@ -347,21 +377,17 @@ def _ping(port):
 
 
 @pytest.mark.timeout(300)
-def test_arming_denied_on_one_vehicle_the_others_fly_and_find_it(tmp_path):
+def test_arming_denied_on_one_vehicle_the_others_fly_on(tmp_path):
     """``[[faults]] kind = "deny_arm"`` on vehicle 2 (``swarm-mission sim`` as a user runs it): its
     agent gives up after its retries with the autopilot's answer in the reason, which the command
-    prints and summary.json carries; the other two find the source; the exit status says a vehicle
-    failed."""
+    prints and summary.json carries; the other two fly the search to its end (FOUND by one of them,
+    or T_max); the exit status says a vehicle failed."""
     out = tmp_path / "run"
     argv = swarm_mission_cli("sim", "configs/case1.toml", "--vehicles", "3", "--speedup", f"{SPEEDUP:g}",
                              "--out", str(out), "--ground", "", "--no-display", "--base-port", str(free_base_port(3)),
                              "--set", 'faults=[{kind="deny_arm", vehicle=2}]', *[a for o in FAST_RETURN for a in ("--set", o)],
                              # a refused ARM is retried for arm_ready_timeout_s (90 s: the firmware's start-up); short here
-                             "--set", "agent.arm_ready_timeout_s=4",
-                             # about a refused arm, not the optimizer: the literal Algorithm 1 solve can stall a
-                             # robot at its best sample (docs/algorithm.md, "Known stall"); two flying robots
-                             # do not always survive it
-                             "--set", "planner.optimizer=global")
+                             "--set", "agent.arm_ready_timeout_s=4")
     proc = subprocess.run(argv, capture_output=True, text=True, timeout=110)
     text = proc.stdout + proc.stderr
     s = json.loads((out / "summary.json").read_text())
@@ -371,7 +397,7 @@ def test_arming_denied_on_one_vehicle_the_others_fly_and_find_it(tmp_path):
     assert v2["exit_code"] == 1 and not v2["crashed"] and v2["commands_rejected"] >= 3
     assert v2["arming"]["reasons"] == ["Fault injected (deny_arm)"], v2["arming"]
     assert f"vehicle 2: failed (exit 1): {reason}" in text, text
-    assert s["found"] and s["finder"] in (1, 3), s
+    assert_search_ended(out, (1, 3), T_MAX, summary=s)  # about a refused arm: the search may end either way
     for sysid in (1, 3):
         v = _vehicle(s, sysid)
         assert v["final_state"] == "done" and v["success"] and v["decisions"] >= 3, v

@@ -230,13 +230,16 @@ def test_intruder_cannot_inject_observations_or_commands(tmp_path):
     for sysid, st in stub_states.items():
         print(f"  stub vehicle {sysid}: autopilot {st['signing_autopilot']}\n    ground {st['signing_ground']}")
 
-    # The missions went as if nobody had been there.
+    # The missions went as if nobody had been there: each search ended by a real FOUND or at T_max
+    # (which of the two is the planner's outcome), never by the rogue's FOUND.
     for s in summaries:
         assert not s.error, s.error
-        assert s.success and s.final_phase == "done" and s.found, s.one_line()
+        assert s.success and s.final_phase == "done", s.one_line()
+        assert s.found or s.reason == "T_max reached", s.one_line()
         assert s.errors == 0
-    finders = {s.sysid for s in summaries if s.found_by == s.sysid}
-    assert finders and all(s.found_by in finders for s in summaries), [s.found_by for s in summaries]
+    finders = {s.sysid for s in summaries if s.found and s.found_by == s.sysid}
+    assert all(s.found_by in finders for s in summaries if s.found), [s.found_by for s in summaries]
+    assert all(s.found for s in summaries) or not finders, [s.one_line() for s in summaries]  # a lossless radio
     sx, sy = config.world.source
     for s in summaries:
         if s.sysid in finders:  # a real detection, at the source (a forged SRC_DET would be anywhere)

@@ -178,6 +178,7 @@ def test_the_sequence_changes_nothing_with_the_default_radio(case1):
         assert summary(sequenced) == summary(plain) and sequenced.tau == plain.tau
 
 
+@pytest.mark.outcome
 def test_the_sequence_restores_the_tie_order_under_radio_latency():
     """configs/case2-drone.toml, 3 robots, the global search: nearly every decision is a tie. With a
     1 ms latency ties decide concurrently (docs/algorithm.md, choice 11: τ 3.386 against 0.548); with

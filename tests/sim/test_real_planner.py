@@ -7,6 +7,7 @@ import pytest
 from swarm_mission.sim.engine import simulate
 
 
+@pytest.mark.outcome
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1])
 def test_case1_found_with_the_real_planner(case1, seed):
