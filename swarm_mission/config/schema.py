@@ -141,7 +141,9 @@ class PlannerSection:
     hyper_maxiter: int = 30  # L-BFGS-B iterations per hyperparameter refit
     hyper_fit_points: int = 250  # likelihood maximized on an evenly thinned subset this big (0: all)
     pending_merge: float = 0.125  # merge a leg's pending samples closer than this many length scales (0: exact)
-    optimizer: Optimizer = "algorithm1"  # acquisition search: Algorithm 1 line 8 read literally, "global", or "algorithm1-escape"
+    # acquisition search: "robust" (the default for flying: line 8 out of its stalls), "algorithm1" (line 8 read
+    # literally, the paper's reading and Table 1's rows), "global", or "algorithm1-escape" (docs/algorithm.md)
+    optimizer: Optimizer = "robust"
     noise_floor: float = NOISE_FLOOR_DEFAULT  # lower bound of the GP's σ_n² (normalized targets), docs/algorithm.md
 
     def _check(self):

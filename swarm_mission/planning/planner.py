@@ -129,7 +129,8 @@ def model_argmax(gp: GaussianProcess, arena, best_observed: np.ndarray, grid: in
     return np.asarray(best_x, dtype=float)
 
 
-def least_known_point(gp: GaussianProcess, peer_plans, params: PlannerParams, grid: int = 41) -> np.ndarray:
+def least_known_point(gp: GaussianProcess, peer_plans, params: PlannerParams, grid: int = 25
+                      ) -> tuple[np.ndarray, float]:
     """The node of a ``grid`` × ``grid`` lattice over the arena where σ — conditioned on every peer's
     pending samples, as Σ is (Eq. knowledgeGain) — is largest: the least known place the swarm is
     not already flying to."""
@@ -139,7 +140,9 @@ def least_known_point(gp: GaussianProcess, peer_plans, params: PlannerParams, gr
     diagonal = math.hypot(x1 - x0, y1 - y0)
     everywhere, _, _ = conditioned_model(gp, peer_plans, nodes.mean(0), diagonal, params.speed, params.sensor_rate,
                                          params.pending_merge)
-    return nodes[int(np.argmax(everywhere.std(nodes)))]
+    std = everywhere.std(nodes)
+    best = int(np.argmax(std))
+    return nodes[best], float(std[best])
 
 
 # González et al. 2016 (batch BO by local penalization): if the estimate is ~0 (a flat model) use 10.
@@ -215,6 +218,9 @@ class Acquisition:
 
 ESCAPE_OPTIMIZER = "algorithm1-escape"
 ROBUST_OPTIMIZER = "robust"
+# The robust optimizer's exploring decisions (docs/algorithm.md, "robust"; chosen on the world suite):
+FAR_EXPLORATION = 0.5  # Σ in reach below this fraction of the arena's largest σ: fly toward that point instead
+PREDICTED_GAIN = 0.05  # of the samples' range: μ(x̄*) above the best sample by more is a prediction worth flying to
 
 
 def stalled(waypoint, position, params: PlannerParams) -> bool:
@@ -248,24 +254,38 @@ class _Explored(Maximum):
 
 
 def _robust_search(objective: "Acquisition", position, x_star, best_observed, params: PlannerParams, rng,
-                   memory: SearchMemory, least_known: Callable[[], np.ndarray]
+                   memory: SearchMemory, least_known: Callable[[], tuple[np.ndarray, float]],
+                   predicts_better: bool = False
                    ) -> tuple[Maximum, str, bool, SearchMemory]:
-    """The robust optimizer (planning/robust.py): line 8's solve unless the decision is in a trap,
-    then the explorative decision — Eq. mainObjectiveFunc with α = 0 (Bayes-Swarm-Explorative),
-    maximized by the global search; if that leg is a stall too (all within reach is known), a full leg
+    """The robust optimizer (planning/robust.py): line 8's solve unless the decision is in a trap.
+    In a trap: a full leg toward x̄* if the model predicts it better than every sample
+    (``predicts_better``); else the explorative decision — Eq. mainObjectiveFunc with α = 0
+    (Bayes-Swarm-Explorative), maximized by the global search — unless what is in reach is known
+    (its leg a stall, or its Σ below FAR_EXPLORATION of the arena's largest σ), then a full leg
     toward ``least_known()``. Returns (maximum, search, explored, the memory after it)."""
     if not memory.exploring:
         literal = _line8_solve(objective, position, best_observed, params)
         waypoint = (float(literal.point[0]), float(literal.point[1]))
         if leaves_no_trap(waypoint, position, memory, params.sample_spacing):
             return literal, "algorithm1", False, memory
+    if predicts_better and math.dist(tuple(np.asarray(x_star, float)), position) >= params.sample_spacing:
+        # the model's maximum is better than every sample and not visited: a full leg straight at it (the
+        # maximizer of Ω in reach, Eq. sourceSeeking) — it ends the trap if the model is right
+        toward = project_into_disk(np.asarray(x_star, float), np.asarray(position, float), params.reach,
+                                   params.arena)[0]
+        exploit = objective.with_alpha(1.0)
+        value = float(exploit(toward.reshape(1, 2))[0])
+        return _Explored(toward, value, 1, False, exploit), "explore", True, memory.trapped()
     explorative = objective.with_alpha(0.0)
     found = _global_search(explorative, position, x_star, best_observed, params, rng)
     point = found.point
-    if math.dist((float(point[0]), float(point[1])), position) < params.sample_spacing:
-        # everything in reach is known (Σ ≈ 0 over the disk, the search returns the robot's own spot):
-        # a full leg toward the least known point of the arena instead
-        point = project_into_disk(least_known(), np.asarray(position, float), params.reach, params.arena)[0]
+    far, far_sigma = least_known()
+    near_sigma = float(explorative.terms(point.reshape(1, 2))[1][0])
+    if (math.dist((float(point[0]), float(point[1])), position) < params.sample_spacing
+            or near_sigma < FAR_EXPLORATION * far_sigma):
+        # what is in reach is known (Σ small beside the arena's least known point, or ≈ 0 and the search
+        # returns the robot's own spot): a full leg toward the least known point instead
+        point = project_into_disk(far, np.asarray(position, float), params.reach, params.arena)[0]
     value = float(explorative(point.reshape(1, 2))[0])
     explored = _Explored(point, value, found.evaluations + 1, found.clipped, explorative)
     return explored, "explore", True, memory.trapped()
@@ -366,7 +386,9 @@ def decide(position, X, y, peer_plans, params: PlannerParams, mission_time: floa
     elif robust:
         best, search, escaped, memory = _robust_search(
             objective, position, x_star, best_observed, params, rng, memory,
-            lambda: least_known_point(gp, peers, params))
+            lambda: least_known_point(gp, peers, params),
+            predicts_better=float(gp.predict(np.asarray(x_star, float).reshape(1, 2))[0])
+            > float(yd.max()) + PREDICTED_GAIN * float(yd.max() - yd.min()))
         memory = memory.remember(position)
     else:
         best, search = _line8_solve(objective, position, best_observed, params), "algorithm1"

@@ -53,11 +53,14 @@ class Row:
     label: str = ""  # what the table prints (default: the variant's label)
 
 
-# The variants named after the paper, each with the config's defaults (planner.optimizer = algorithm1).
-PAPER_ROWS = tuple(Row(v, v) for v in VARIANTS)
+# The variants named after the paper, each with Algorithm 1's line 8 read literally (planner.optimizer =
+# algorithm1, the paper's reading; the configs fly "robust").
+PAPER_ROWS = tuple(Row(v, v, ("planner.optimizer=algorithm1",)) for v in VARIANTS)
 # Beside them: the global optimizer, the GP noise floor at two more values, and L estimated (issue 11);
 # the literal optimizer with its stall escape (docs/algorithm.md, "The optimizer").
 SENSITIVITY_ROWS = (
+    Row("bayes-swarm/robust", "bayes-swarm", ("planner.optimizer=robust",),
+        "Bayes-Swarm, robust optimizer (the default for flying)"),
     Row("bayes-swarm/global", "bayes-swarm", ("planner.optimizer=global",), "Bayes-Swarm, global optimizer"),
     Row("bayes-swarm/algorithm1-escape", "bayes-swarm", ("planner.optimizer=algorithm1-escape",),
         "Bayes-Swarm, line 8 + stall escape"),

@@ -131,15 +131,21 @@ def test_escape_takes_the_global_search_when_the_literal_solve_stalls(t):
     assert not globally.escaped
 
 
+def literal_beside(optimizer, seed, t, variant, **decide_kw):
+    """A random Case-1 scene's decision by line 8 and by ``optimizer``: (X, y, plans, pos, params, literal waypoint, plan)."""
+    X, y, plans, pos = scene(seed)
+    params = case1_params(variant=variant)
+    literal = plan_of(pos, X, y, plans, params, t, seed)
+    plan = decide(pos, X, y, plans, replace(params, optimizer=optimizer), t, np.random.default_rng(seed),
+                  decision_index=2, **decide_kw).plan
+    return X, y, plans, pos, params, literal, plan
+
+
 @settings(max_examples=8, deadline=None)
 @given(seed=st.integers(0, 10**6), t=st.floats(0.0, 100.0),
        variant=st.sampled_from(["bayes-swarm", "sync", "explorative", "no-penalty"]))
 def test_escape_keeps_every_waypoint_of_the_literal_solve_that_is_a_leg(seed, t, variant):
-    X, y, plans, pos = scene(seed)
-    params = case1_params(variant=variant)
-    literal = plan_of(pos, X, y, plans, params, t, seed)
-    plan = decide(pos, X, y, plans, replace(params, optimizer="algorithm1-escape"), t, np.random.default_rng(seed),
-                  decision_index=2).plan
+    X, y, plans, pos, params, literal, plan = literal_beside("algorithm1-escape", seed, t, variant)
     if math.dist(literal, pos) >= params.sample_spacing:
         assert plan.waypoint == literal and not plan.escaped and plan.optimizer == "algorithm1"
     else:

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from swarm_mission.planning.planner import decide, plan_next_waypoint
 from swarm_mission.planning.robust import RECENT, SearchMemory, leaves_no_trap
 
-from test_algorithm1 import plan_of, stall_scene
+from test_algorithm1 import literal_beside, plan_of, stall_scene
 from test_planner import case1_params, scene
 
 
@@ -49,11 +49,7 @@ def test_a_stall_and_a_return_are_traps_a_leg_elsewhere_is_not():
        variant=st.sampled_from(["bayes-swarm", "sync", "explorative", "no-penalty"]))
 def test_robust_keeps_every_literal_waypoint_that_leaves_no_trap(seed, t, variant):
     """Where line 8 works the robust optimizer is line 8, bit for bit (the paper's bias toward x̂₀)."""
-    X, y, plans, pos = scene(seed)
-    params = case1_params(variant=variant)
-    literal = plan_of(pos, X, y, plans, params, t, seed)
-    plan = decide(pos, X, y, plans, robust(params), t, np.random.default_rng(seed), decision_index=2,
-                  memory=SearchMemory()).plan
+    X, y, plans, pos, params, literal, plan = literal_beside("robust", seed, t, variant, memory=SearchMemory())
     if math.dist(literal, pos) >= params.sample_spacing:
         assert plan.waypoint == literal and plan.optimizer == "algorithm1" and not plan.escaped
         assert not plan.memory.exploring
@@ -73,9 +69,9 @@ def test_a_stall_is_left_by_the_explorative_decision(t):
     assert plan.escaped and plan.optimizer == "explore" and plan.alpha == 0.0
     assert math.dist(plan.waypoint, pos) > 0.9 * params.reach
     assert plan.memory.exploring
-    explorative = plan_next_waypoint(pos, X, y, [], replace(params, variant="explorative", optimizer="global"), t,
-                                     np.random.default_rng(0), decision_index=3)
-    assert plan.waypoint == explorative.waypoint  # the paper's Bayes-Swarm-Explorative decision, global search
+    model = decide(pos, X, y, [], params, t, np.random.default_rng(0), decision_index=3).model
+    _, std = model.predict(np.array([plan.waypoint, pos]), return_std=True)
+    assert std[0] > 10 * std[1]  # out where the swarm knows least
 
 
 def test_a_return_to_a_recent_position_is_refused():
@@ -87,9 +83,7 @@ def test_a_return_to_a_recent_position_is_refused():
     plan = decide(pos, X, y, plans, robust(params), 30.0, np.random.default_rng(0), decision_index=2,
                   memory=memory).plan
     assert plan.escaped and plan.optimizer == "explore" and plan.memory.exploring
-    explorative = plan_next_waypoint(pos, X, y, plans, replace(params, variant="explorative", optimizer="global"),
-                                     30.0, np.random.default_rng(0), decision_index=2)
-    assert plan.waypoint == explorative.waypoint
+    assert plan.waypoint != literal
 
 
 def test_exploring_lasts_until_a_better_sample_then_line_8_is_back():
@@ -115,3 +109,19 @@ def test_first_decision_starts_the_memory_and_other_optimizers_have_none():
     assert first.first_decision and first.memory.recent == (pos,)
     plan = plan_next_waypoint(pos, X, y, plans, case1_params(), 30.0, np.random.default_rng(0), decision_index=2)
     assert plan.memory is None
+
+
+def test_the_least_known_point_is_far_from_the_data_and_from_the_peers_pending_legs():
+    from swarm_mission.planning.planner import fit_model, least_known_point
+    from swarm_mission.types import PeerPlan
+
+    params = case1_params()
+    g = np.linspace(0.0, 1.2, 13)
+    X = np.array([(a, b) for a in g for b in np.linspace(0.0, 2.4, 25)])  # the west half, densely
+    y = np.exp(-((X - [0.6, 1.2]) ** 2).sum(1))
+    gp = fit_model(X, y, params)
+    alone, sigma = least_known_point(gp, [], params)
+    assert alone[0] > 1.8 and sigma > 0.05  # in the unsampled east, far from known
+    peer = PeerPlan(2, (1.9, alone[1]), tuple(alone))  # a peer flies there already
+    shared, _ = least_known_point(gp, [peer], params)
+    assert math.dist(shared, alone) > 0.3
