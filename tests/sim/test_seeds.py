@@ -95,5 +95,5 @@ def test_bad_planner_keys_name_the_key(override, key):
 def test_lipschitz_estimate_and_optimizer_load():
     config = load_config(CONFIGS / "case1.toml", ["planner.lipschitz=estimate", "planner.optimizer=global"])
     assert config.planner.lipschitz == "estimate" and config.planner.optimizer == "global"
-    assert load_config(CONFIGS / "case1.toml").planner.optimizer == "algorithm1"
+    assert load_config(CONFIGS / "case1.toml").planner.optimizer == "robust"  # the default for flying
     assert np.isclose(load_config(CONFIGS / "case1.toml").planner.noise_floor, 1e-6)
