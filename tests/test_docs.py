@@ -56,7 +56,7 @@ def test_performance_tables_come_from_the_committed_results():
             assert row in text, f"{path.name}: {row}"
 
 
-EXPERIMENTS = ("table1.json", "scaling.json")
+EXPERIMENTS = ("table1.json", "scaling.json", "table1-robust.json")
 
 
 @pytest.mark.parametrize("name", EXPERIMENTS)
@@ -152,3 +152,20 @@ def test_sequence_lossy_table_comes_from_the_committed_results():
         assert f"agent.decide_in_sequence={str(r['sequence']).lower()}" in r["command"]
         assert all(f"--set {kv}" in r["command"] for kv in r["radio"].split())
 
+
+
+@pytest.mark.parametrize("doc", ["algorithm.md", "experiments.md", "performance.md"])
+def test_world_suite_table_comes_from_the_committed_results(doc):
+    """The world suite's table (docs/results/worlds.json) is quoted line by line, with its command and
+    commit; the record's summary is recounted from its missions."""
+    import json
+
+    from swarm_mission.sim.world_suite import markdown_rows, summarize
+
+    text = (ROOT / "docs" / doc).read_text()
+    record = json.loads((ROOT / "docs" / "results" / "worlds.json").read_text())
+    for line in markdown_rows(record):
+        assert line in text, f"{doc}: {line}"
+    assert f"`{record['command']}`" in text and record["commit"] in text
+    suite = record["suite"]
+    assert record["summary"] == summarize(record["missions"], suite["optimizers"], suite["robots"])

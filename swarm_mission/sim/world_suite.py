@@ -132,10 +132,11 @@ def markdown_rows(record: dict) -> list[str]:
 
 def named_rows(record: dict) -> list[str]:
     """The named members, one line per mission."""
-    lines = ["| member | robots | optimizer | found | τ | decisions | longest stall / cycle |", "|---|---|---|---|---|---|---|"]
+    lines = ["| member | robots | optimizer | seed | found | τ | decisions | longest stall / cycle |",
+             "|---|---|---|---|---|---|---|---|"]
     for r in record["missions"]:
         if r["world"] in NAMED:
-            lines.append(f"| {r['world']} | {r['robots']} | {r['optimizer']} | {'yes' if r['found'] else 'no'} "
+            lines.append(f"| {r['world']} | {r['robots']} | {r['optimizer']} | {r['seed']} | {'yes' if r['found'] else 'no'} "
                          f"| {_fmt(r['tau'])} | {r['decisions']} | {r['longest_stall']} / {r['longest_cycle']} |")
     return lines
 
