@@ -255,11 +255,11 @@ class _Explored(Maximum):
 
 def _robust_search(objective: "Acquisition", position, x_star, best_observed, params: PlannerParams, rng,
                    memory: SearchMemory, least_known: Callable[[], tuple[np.ndarray, float]],
-                   predicts_better: bool = False
+                   predicts_better: Callable[[], bool] = lambda: False
                    ) -> tuple[Maximum, str, bool, SearchMemory]:
     """The robust optimizer (planning/robust.py): line 8's solve unless the decision is in a trap.
     In a trap: a full leg toward x̄* if the model predicts it better than every sample
-    (``predicts_better``); else the explorative decision — Eq. mainObjectiveFunc with α = 0
+    (``predicts_better()``, asked only in a trap); else the explorative decision — Eq. mainObjectiveFunc with α = 0
     (Bayes-Swarm-Explorative), maximized by the global search — unless what is in reach is known
     (its leg a stall, or its Σ below FAR_EXPLORATION of the arena's largest σ), then a full leg
     toward ``least_known()``. Returns (maximum, search, explored, the memory after it)."""
@@ -268,7 +268,7 @@ def _robust_search(objective: "Acquisition", position, x_star, best_observed, pa
         waypoint = (float(literal.point[0]), float(literal.point[1]))
         if leaves_no_trap(waypoint, position, memory, params.sample_spacing):
             return literal, "algorithm1", False, memory
-    if predicts_better and math.dist(tuple(np.asarray(x_star, float)), position) >= params.sample_spacing:
+    if predicts_better() and math.dist(tuple(np.asarray(x_star, float)), position) >= params.sample_spacing:
         # the model's maximum is better than every sample and not visited: a full leg straight at it (the
         # maximizer of Ω in reach, Eq. sourceSeeking) — it ends the trap if the model is right
         toward = project_into_disk(np.asarray(x_star, float), np.asarray(position, float), params.reach,
@@ -387,7 +387,7 @@ def decide(position, X, y, peer_plans, params: PlannerParams, mission_time: floa
         best, search, escaped, memory = _robust_search(
             objective, position, x_star, best_observed, params, rng, memory,
             lambda: least_known_point(gp, peers, params),
-            predicts_better=float(gp.predict(np.asarray(x_star, float).reshape(1, 2))[0])
+            predicts_better=lambda: float(gp.predict(np.asarray(x_star, float).reshape(1, 2))[0])
             > float(yd.max()) + PREDICTED_GAIN * float(yd.max() - yd.min()))
         memory = memory.remember(position)
     else:
