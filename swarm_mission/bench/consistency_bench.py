@@ -1,12 +1,20 @@
-"""``swarm-mission bench consistency``: the full stack against the fast simulator, seed by seed.
+"""``swarm-mission bench consistency``: the full stack against the fast simulator, seed by seed and
+as distributions.
 
 For each seed, the fast simulator (``sim.engine.simulate``) and ``swarm-mission sim`` (sitl_stub +
 one agent per vehicle over UDP) on the same config, at each speedup asked for, optionally with
 CPU-bound processes running beside it (``--load N``: N × ``python -c "while True: pass"``). Prints
 one JSON document: per speedup the found rate, τ per seed, the median τ and its distance from
 the fast simulator's, and what lockstep did (held wall time, achieved real-time factor, how late
-the agents' announcements reached the stub). The tolerance (docs/performance.md): the same found
-rate and the median τ within 0.15.
+the agents' announcements reached the stub). The per-seed tolerance (docs/performance.md): the same
+found rate and the median τ within 0.15 — meaningful only where a mission is stable under
+decimetres of sample position.
+
+The distributions (``distribution`` per speedup, ``bench.distribution``): each seed flown
+``--runs`` times by the full stack, against the fast simulator over the same seeds with every start
+moved by the copter's measured lag (``--lag-sigma``, 0.15 m: its samples lie that far behind an
+ideal robot's) in ``--draws`` draws (``sim.sensitivity``, draw 0 unmoved); found rates, τ
+quartiles, Fisher's and the Mann–Whitney test.
 """
 
 from __future__ import annotations
@@ -24,6 +32,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_CONFIG = ROOT / "configs" / "case1.toml"
 TAU_TOLERANCE = 0.15
+# How far behind the fast simulator's ideal robot the full stack's copter samples (median over a
+# leg's 20 samples, accelerating from rest at WPNAV_ACCEL): docs/performance.md, "The first decision".
+COPTER_LAG_M = 0.15
 # Only the wall time of a run: RTL climbs to RTL_ALT (15 m) in a 2.4 m arena before flying home at
 # 0.1 m/s; nothing measured here happens after the source is found.
 DEFAULT_SETS = ("sitl.rtl_alt_m=3",)
@@ -85,7 +96,7 @@ def full_stack(config_path: Path, seed: int, speedup: float, vehicles: int | Non
             "planning_ms_median": statistics.median(planning) if planning else None,
             "mission_start_spread_s": s.get("mission_start_spread_s"), "crashed_agents": s.get("crashed_agents"),
             "ended_by": s.get("ended_by"),
-            # issue 14: the legs flown at V (ArduCopter's WPNAV_SPEED is 10 m/s; the agents command V)
+            # the legs flown at V (ArduCopter's WPNAV_SPEED is 10 m/s; the agents command V)
             "leg_speed_median_vs_v": (s.get("leg_speed") or {}).get("median_vs_v"),
             "clock_reference": s.get("clock_reference")}
 
@@ -129,6 +140,23 @@ def markdown_rows(report: dict) -> list[str]:
     return rows
 
 
+def distribution_rows(report: dict) -> list[str]:
+    """docs/performance.md's distribution rows for a report made with ``--runs``/``--draws``."""
+    from swarm_mission.bench.distribution import markdown_row
+
+    name = Path(report["config"]).stem
+    vehicles = report.get("vehicles") or "config's"
+    seeds = report["seeds"]
+    span = f"{seeds[0]}–{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1)) else ",".join(map(str, seeds))
+    rows = []
+    for key, v in report.items():
+        if isinstance(v, dict) and "distribution" in v:
+            label = (f"{name}, {vehicles} vehicles, seeds {span} × {report.get('runs', 1)} runs, {key} "
+                     f"vs fast × {report['fast_moved']['draws']} draws (σ {report['fast_moved']['lag_sigma_m']:g} m)")
+            rows.append(markdown_row(label, v["distribution"]))
+    return rows
+
+
 def _fmt(x, digits: int = 3) -> str:
     return "—" if x is None else f"{x:.{digits}f}"
 
@@ -165,27 +193,63 @@ def stop_load(procs) -> None:
         p.wait()
 
 
+def fast_distribution(config_path: Path, seeds, vehicles: int | None, sets, lag_sigma_m: float,
+                      draws: int, progress=None) -> tuple[list[dict], list[dict]]:
+    """The fast simulator's missions per seed with the starts moved by the copter's lag: (the
+    unmoved missions, one per seed as ``fast_results`` gives them; every draw's mission)."""
+    from swarm_mission.config import load_config
+    from swarm_mission.sim.sensitivity import perturbation_rows
+
+    robots = vehicles or load_config(config_path, list(sets)).mission.robots
+    record = perturbation_rows(str(config_path), seeds, robots, [lag_sigma_m], draws, overrides=sets,
+                               progress=progress)
+    per_seed = record["rows"][0]["seeds"]
+    unmoved = [{"seed": s, "found": per_seed[str(s)][0]["found"], "tau": per_seed[str(s)][0]["tau"],
+                "decisions": per_seed[str(s)][0]["decisions"]} for s in seeds]
+    every = [{"seed": s, **run} for s in seeds for run in per_seed[str(s)]]
+    return unmoved, every
+
+
 def run(args) -> dict:
+    from swarm_mission.bench.distribution import compare
+
     seeds = parse_seeds(args.seeds)
     speedups = [float(s) for s in args.speedups.split(",")]
     sets = [*DEFAULT_SETS, *args.overrides]
-    fast = fast_results(args.config, seeds, args.vehicles, sets)
+    runs = max(1, args.runs)
+    if runs > 1 or args.draws:
+        draws = args.draws or max(2, runs + 1)
+        fast, fast_moved = fast_distribution(args.config, seeds, args.vehicles, sets, args.lag_sigma, draws)
+    else:
+        draws, fast, fast_moved = 0, fast_results(args.config, seeds, args.vehicles, sets), None
     load = start_load(args.load)
     report = {"commit": _commit(), "config": str(args.config), "seeds": seeds, "vehicles": args.vehicles, "lockstep": args.lockstep,
               "in_process": args.in_process, "cpu_hogs": args.load, "sets": sets, "cpus": os.cpu_count(),
-              "loadavg_start": os.getloadavg()[0], "tolerance": TAU_TOLERANCE,
+              "loadavg_start": os.getloadavg()[0], "tolerance": TAU_TOLERANCE, "runs": runs,
               "fast": {"tau": [r["tau"] for r in fast], "found": [r["found"] for r in fast],
                        "tau_median": _median(r["tau"] for r in fast if r["found"])}}
+    if fast_moved is not None:
+        report["fast_moved"] = {"lag_sigma_m": args.lag_sigma, "draws": draws,
+                                "missions": [{k: m[k] for k in ("seed", "draw", "found", "tau", "decisions")}
+                                             for m in fast_moved]}
     try:
         with tempfile.TemporaryDirectory(prefix="consistency-") as tmp:
             for speedup in speedups:
                 rows = []
-                for seed in seeds:
-                    out = Path(tmp) / f"x{speedup:g}-s{seed}"
-                    rows.append(full_stack(args.config, seed, speedup, args.vehicles, sets, out, args.lockstep,
-                                           args.in_process, args.run_timeout))
-                    print(f"  {speedup:g}x seed {seed}: {json.dumps(rows[-1])[:200]}", file=sys.stderr, flush=True)
-                report[f"{speedup:g}x"] = summarize(rows, fast)
+                for repeat in range(runs):
+                    for seed in seeds:
+                        out = Path(tmp) / f"x{speedup:g}-s{seed}-r{repeat}"
+                        row = full_stack(args.config, seed, speedup, args.vehicles, sets, out, args.lockstep,
+                                         args.in_process, args.run_timeout)
+                        rows.append({"run": repeat, **row})
+                        print(f"  {speedup:g}x seed {seed} run {repeat}: {json.dumps(rows[-1])[:200]}",
+                              file=sys.stderr, flush=True)
+                key = f"{speedup:g}x"
+                report[key] = summarize([r for r in rows if r["run"] == 0], fast)
+                if runs > 1:
+                    report[key]["runs"] = rows  # every run; the per-seed figures above are run 0's
+                if fast_moved is not None:
+                    report[key]["distribution"] = compare(rows, fast_moved)
     finally:
         stop_load(load)
     report["loadavg_end"] = os.getloadavg()[0]
@@ -204,6 +268,14 @@ def register(sub) -> None:
     parser.add_argument("--in-process", action="store_true", help="agents as tasks of one process")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override a config key in every run (repeatable)")
+    parser.add_argument("--runs", type=int, default=1, metavar="R",
+                        help="fly each seed R times in the full stack and compare distributions (default 1)")
+    parser.add_argument("--draws", type=int, default=None, metavar="D",
+                        help="fast-simulator missions per seed for the distribution, starts moved by the "
+                             "copter's lag, draw 0 unmoved (default R + 1, at least 2)")
+    parser.add_argument("--lag-sigma", type=float, default=COPTER_LAG_M, metavar="M",
+                        help=f"the start moves' standard deviation per axis, m (default {COPTER_LAG_M:g}: the "
+                             "copter's measured sampling lag)")
     parser.add_argument("--run-timeout", type=float, default=600.0, help="wall s per full-stack run (default 600)")
     parser.add_argument("--json", type=Path, help="also write the report here")
     parser.add_argument("--markdown", type=Path, metavar="REPORT.json",
@@ -219,7 +291,8 @@ def argparse_bool():
 
 def main(args) -> int:
     if args.markdown:
-        print("\n".join(markdown_rows(json.loads(args.markdown.read_text()))))
+        report = json.loads(args.markdown.read_text())
+        print("\n".join(markdown_rows(report) + distribution_rows(report)))
         return 0
     report = run(args)
     text = json.dumps(report, indent=1)
