@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from swarm_mission.config import DEFAULT_CONFIG, ConfigError, load_config
-from swarm_mission.gcs.help_text import config_default, version_text
+from swarm_mission.config.help import config_default
 
 MAX_VEHICLES = 250
 
@@ -24,10 +24,20 @@ def _vehicle_count(text: str) -> int:
     return n
 
 
+def version_text() -> str:
+    """``sitl-stub X.Y.Z``: the installed distribution's version (the stub ships in swarm-mission's)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return f"sitl-stub {version('swarm-mission')}"
+    except PackageNotFoundError:  # pragma: no cover - running from a tree that was never installed
+        return "sitl-stub (not installed)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="sitl-stub", description="Run N simulated ArduCopters, the swarm radio and "
                                                               "the ground endpoint (docs/sitl.md).")
-    p.add_argument("--version", action="version", version=version_text("sitl-stub"))
+    p.add_argument("--version", action="version", version=version_text())
     p.add_argument("--vehicles", "-n", type=_vehicle_count, default=None, metavar="N",
                    help=f"vehicles, 1..{MAX_VEHICLES} (default: the config's sitl.vehicles if > 0, else its "
                         f"{config_default('mission.robots')})")

@@ -4,8 +4,8 @@ the SIGNAL / SRC_DET readings the stub's own sensor would give out.
 The ArduPilot SITL backend (``sitl_stub/relay.py``, docs/sitl.md "ArduPilot SITL backend") has
 no simulated payload: the autopilot only knows where it is. The vehicle's own GLOBAL_POSITION_INT
 is the ground truth here, as the stub's true position is for its own sensor; the field, the noise
-and the ε-disk detector are the stub's (``world.SignalField``, ``mission.detection.path_entry_time``), imported,
-so both backends measure the same world the same way:
+and the ε-disk detector are the scenario's, as the stub's own sensor reads them (``swarm_mission.world``:
+``SignalField``, ``detection.path_entry_time``), so both backends measure the same world the same way:
 
 - SIGNAL (NAMED_VALUE_FLOAT): f(x) + N(0, world.sensor_noise²) at the reported position, at
   ``sitl.signal_rate_hz`` (else ``mission.sensor_rate``) of the autopilot's boot clock;
@@ -25,10 +25,8 @@ import numpy as np
 
 from swarm_mission.config import MissionConfig
 from swarm_mission.geo import GeoPoint, arena_frame
-
-from swarm_mission.mission.detection import path_entry_time
-
-from .world import SignalField
+from swarm_mission.world import SignalField
+from swarm_mission.world.detection import path_entry_time
 
 
 @dataclass(frozen=True)

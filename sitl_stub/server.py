@@ -42,10 +42,11 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from swarm_mission.config import MissionConfig
 from swarm_mission.geo import arena_frame
-from swarm_mission.mission.detection import path_entry_time
-from swarm_mission.mission.starts import robot_starts
 from swarm_mission.protocol.decision import announced_state
 from swarm_mission.protocol.signing import AUTOPILOT_LINK_ID, signing_timestamp
+from swarm_mission.world import SignalField
+from swarm_mission.world.detection import path_entry_time
+from swarm_mission.world.starts import robot_starts
 
 from . import telemetry
 from .clock import SimClock, time_boot_ms
@@ -56,7 +57,6 @@ from .lockstep import Lockstep
 from .mavlink_endpoint import Channel, FrameParser, StreamParser, parse_hostport, send_to, tcp_listener, udp_socket
 from .radio import Radio
 from .vehicle import Vehicle
-from .world import SignalField
 
 log = logging.getLogger("sitl_stub")
 MAX_GROUND_PEERS = 8
@@ -87,7 +87,7 @@ class Endpoint:
 
 
 def homes_for(config: MissionConfig, n: int) -> list[tuple[float, float]]:
-    """Homes (arena x, y) of n vehicles: where the fast simulator's robots start too (``mission.starts``)."""
+    """Homes (arena x, y) of n vehicles: where the fast simulator's robots start too (``world.starts``)."""
     return robot_starts(config, n)
 
 

@@ -9,18 +9,24 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "swarm_mission"
+STUB = ROOT / "sitl_stub"
 
 # Pure cores: no sockets, threads, asyncio, clocks, files, Rerun, pymavlink connections.
 PURE_FORBIDDEN = {"socket", "asyncio", "threading", "time", "rerun", "pymavlink", "selectors",
                   "subprocess", "multiprocessing", "sitl_stub", "swarm_mission.sim", "swarm_mission.gcs",
                   "swarm_mission.observe", "swarm_mission.agent.shell"}
-PURE_PATHS = ["planning", "estimation", "geo.py", "types.py", "mission", "agent/state_machine.py", "agent/core.py",
+PURE_PATHS = ["planning", "estimation", "geo.py", "types.py", "mission", "world", "agent/state_machine.py", "agent/core.py",
               "agent/core_events.py", "agent/core_startup.py", "agent/core_transit.py", "agent/core_sharing.py", "agent/core_sequence.py",
               "agent/arming.py", "agent/speed.py"]
 # The tunnel codec uses pymavlink's generated classes at most as a codec, never a connection.
 CODEC_FORBIDDEN = PURE_FORBIDDEN - {"pymavlink"} | {"pymavlink.mavutil"}
-# Only sim/ and gcs/ may know ground truth.
-GROUND_TRUTH_FREE = ["planning", "estimation", "protocol", "agent", "observe", "geo.py", "types.py", "config"]
+# The scenario's ground truth (swarm_mission/world/: field, source, detector's and sensor's truth,
+# starts) and the vehicle simulator (sitl_stub/): the agent side never imports either.
+GROUND_TRUTH = {"swarm_mission.world", "sitl_stub"}
+AGENT_SIDE = ["agent", "planning", "estimation", "protocol", "mission", "observe", "geo.py", "types.py", "config"]
+# The ground station imports the truth only where it scores a run against it (δ in summary.json),
+# adds it to the recording, or sends it to a live viewer.
+GCS_TRUTH_USERS = {"gcs/run_summary.py", "gcs/recording.py", "gcs/orchestrator.py"}
 
 
 def modules_under(rel: str) -> list[Path]:
@@ -30,15 +36,36 @@ def modules_under(rel: str) -> list[Path]:
     return sorted(path.rglob("*.py")) if path.exists() else []
 
 
+def module_name(path: Path) -> str:
+    """``swarm_mission/world/field.py`` -> ``swarm_mission.world.field`` (a package: its __init__'s)."""
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _absolute(path: Path, node: ast.ImportFrom) -> str:
+    """The module an ``ImportFrom`` names, relative imports resolved against ``path``'s package."""
+    if node.level == 0:
+        return node.module or ""
+    package = module_name(path).split(".")
+    if path.name != "__init__.py":
+        package = package[:-1]
+    package = package[:len(package) - (node.level - 1)]
+    return ".".join(package + ([node.module] if node.module else []))
+
+
 def imported_names(path: Path) -> set[str]:
+    """Every name ``path`` imports, anywhere in the file (module level or inside a function), as an
+    absolute dotted name: ``from x import y`` gives both ``x`` and ``x.y``."""
     tree = ast.parse(path.read_text(), filename=str(path))
     names: set[str] = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             names.update(alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            names.add(node.module)
-            names.update(f"{node.module}.{alias.name}" for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            module = _absolute(path, node)
+            if module:
+                names.add(module)
+                names.update(f"{module}.{alias.name}" for alias in node.names)
     return names
 
 
@@ -74,16 +101,41 @@ def test_tunnel_codec_is_sans_io():
 
 
 def test_payload_sensor_core_is_pure():
-    """The ArduPilot backend's payload sensor (sitl_stub/payload.py: reports in, readings out) and
-    the world it reads (sitl_stub/world.py): no I/O, and within sitl_stub only pure modules."""
-    paths = [ROOT / "sitl_stub" / "payload.py", ROOT / "sitl_stub" / "world.py"]
+    """The ArduPilot backend's payload sensor (sitl_stub/payload.py: reports in, readings out): no
+    I/O, and within sitl_stub only pure modules."""
+    paths = [STUB / "payload.py"]
     assert violations(paths, PURE_FORBIDDEN - {"sitl_stub"}) == []
     assert "from .server" not in paths[0].read_text() and "from .relay" not in paths[0].read_text()
 
 
-@pytest.mark.parametrize("rel", GROUND_TRUTH_FREE)
-def test_only_simulators_know_ground_truth(rel):
-    assert violations(modules_under(rel), {"sitl_stub"}) == []
+@pytest.mark.parametrize("rel", AGENT_SIDE)
+def test_the_agent_side_never_knows_ground_truth(rel):
+    assert modules_under(rel), f"{rel} is missing"
+    assert violations(modules_under(rel), GROUND_TRUTH) == []
+
+
+def test_the_ground_station_knows_ground_truth_only_where_it_scores_a_run():
+    users = {str(p.relative_to(PKG)) for p in modules_under("gcs") if violations([p], {"swarm_mission.world"})}
+    assert users <= GCS_TRUTH_USERS, f"new importers of the truth: {sorted(users - GCS_TRUTH_USERS)}"
+
+
+def test_ground_truth_lives_in_its_own_room():
+    """The truth is swarm_mission/world/, built on the config and the mission core's legs only."""
+    paths = modules_under("world")
+    assert {p.name for p in paths} >= {"field.py", "detection.py", "sensing.py", "starts.py"}
+    assert not (STUB / "world.py").exists()
+    agent_side = {"swarm_mission.agent", "swarm_mission.planning", "swarm_mission.estimation", "swarm_mission.protocol"}
+    assert violations(paths, PURE_FORBIDDEN | agent_side) == []
+
+
+@pytest.mark.parametrize("rel", ["sim/engine.py", "gcs/run_summary.py"])
+def test_simulator_and_scoring_take_the_truth_from_the_world(rel):
+    assert "swarm_mission.world" in imported_names(PKG / rel)
+
+
+def test_sitl_stub_stands_on_its_own():
+    """The vehicle simulator never imports the ground station that talks to it."""
+    assert violations(sorted(STUB.rglob("*.py")), {"swarm_mission.gcs"}) == []
 
 
 # The two ways to fly share the mission core and nothing else: sim/ and agent/ never import each
@@ -108,7 +160,8 @@ def test_both_ways_to_fly_use_the_mission_core(rel):
     assert any(n == "swarm_mission.mission" or n.startswith("swarm_mission.mission.") for n in names)
 
 
-def test_sitl_stub_uses_the_mission_core_for_detection_and_noise():
-    stub = ROOT / "sitl_stub"
-    names = set().union(*(imported_names(p) for p in sorted(stub.glob("*.py"))))
-    assert "swarm_mission.mission.detection" in names and "swarm_mission.mission.sensing" in names
+def test_sitl_stub_uses_the_world_for_detection_and_noise():
+    names = set().union(*(imported_names(p) for p in sorted(STUB.glob("*.py"))))
+    assert "swarm_mission.world.detection" in names and "swarm_mission.world.SignalField" in names
+    # the stub's sensor reads through the world's sensor model (SignalField.sample)
+    assert "swarm_mission.world.sensing" in imported_names(PKG / "world" / "field.py")

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg as sla
 
-from sitl_stub.world import SignalField
+from swarm_mission.world import SignalField
 from swarm_mission.config import load_config
 from swarm_mission.planning.gp import PendingConditioned, se_kernel
 from swarm_mission.planning.optimize import disk_candidates, project_into_disk

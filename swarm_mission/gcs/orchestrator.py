@@ -242,7 +242,7 @@ class Mission:
         """With a live viewer: the swarm's blueprint and the ground truth, which no agent sends."""
         if not self.req.live_url:
             return
-        from sitl_stub.world import SignalField
+        from swarm_mission.world import SignalField
         from swarm_mission.observe.live import send_live_layout
 
         try:

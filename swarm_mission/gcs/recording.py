@@ -53,7 +53,7 @@ def merge_agent_recordings(run_dir: Path, sysids, config=None, events=(), summar
         return None, f"cannot merge recordings: {exc}"
     truth = None
     if config is not None:
-        from sitl_stub.world import SignalField
+        from swarm_mission.world import SignalField
 
         truth = SignalField(config.world)
     out = Path(run_dir) / "mission.rrd"

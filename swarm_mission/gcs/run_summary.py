@@ -156,7 +156,7 @@ def build_summary(config, run_dir: Path, sysids, exit_codes: dict, crashed: dict
                   extra: dict) -> dict:
     """Everything ``summary.json`` holds. ``ground``: what the orchestrator saw on the ground link
     (the first source detection by the vehicles' own detector, sim time at the end)."""
-    from sitl_stub.world import SignalField
+    from swarm_mission.world import SignalField
 
     grid, truth = SignalField(config.world).grid(GRID_SIZE)
     # without lockstep each decision's planning wall time × the speedup is hover (planning_hover.py)

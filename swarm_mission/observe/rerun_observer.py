@@ -119,7 +119,7 @@ def log_events(stream: rr.RecordingStream, events, *, kind: str = "lockstep", le
 def log_truth(stream: rr.RecordingStream, truth: Any, *, grid: int = 100, value_range=None) -> None:
     """Ground truth (simulation only), static: the true field as an image in metres, the source as its ε-disc.
 
-    ``truth`` is a ``sitl_stub.world.SignalField`` (anything with ``.world`` and ``.grid(n)``).
+    ``truth`` is a ``swarm_mission.world.SignalField`` (anything with ``.world`` and ``.grid(n)``).
     """
     world = truth.world
     _, values = truth.grid(grid)

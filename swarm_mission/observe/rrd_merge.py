@@ -56,7 +56,7 @@ def merge_recordings(paths: Iterable[str | Path], out_path: str | Path, *, truth
                      result: dict | None = None, skip_unreadable: bool = False) -> MergedRecording:
     """Merge ``paths`` (files of one recording id) into ``out_path``.
 
-    ``truth``: the ground-truth field (a ``sitl_stub.world.SignalField``; simulation only) to add
+    ``truth``: the ground-truth field (a ``swarm_mission.world.SignalField``; simulation only) to add
     as static ``world/truth/*`` entities, with the arena. ``events``: (mission time, text, vehicle)
     lines added to the event log (what the ground station saw, on the swarm's clock already, e.g.
     lockstep releases). ``clock_offsets``: {vehicle: s} from each agent's own mission clock to the

@@ -11,7 +11,7 @@ One mission, as the event loop sees it (times in mission seconds, all events on 
   (simultaneous arrivals are handled in robot order) already knows it: the paper's "communication
   in a sequence among robots".
 * FOUND(r, t): scheduled when a leg is planned if the leg enters the source's ε-disk: the exact
-  first time along the segment (``mission.detection.detection_time``), not only at waypoints.
+  first time along the segment (``world.detection.detection_time``), not only at waypoints.
 * END(T_max).
 * WAKE(r, t): with ``agent.decide_in_sequence``, a robot whose peers ahead in the schedule
   (``mission.schedule.peers_ahead``) had not planned yet when it arrived waits at its waypoint —
@@ -37,22 +37,22 @@ from typing import Any, Callable, Protocol
 
 import numpy as np
 
-from sitl_stub.world import SignalField
 from swarm_mission.config import MissionConfig
 from swarm_mission.mission import streams
 from swarm_mission.mission.decision import decision_inputs, take_decision
-from swarm_mission.mission.detection import detection_time
 from swarm_mission.mission.fence import fence_waypoint
 from swarm_mission.mission.legs import Leg, make_leg, min_leg_duration
-from swarm_mission.mission.starts import robot_starts
 from swarm_mission.mission.messages import PeerUpdate
 from swarm_mission.mission.observations import ObservationSet
 from swarm_mission.mission.peers import PeerTable
 from swarm_mission.mission.schedule import TIME_DECIMALS, next_decision_time, on_grid, peers_ahead, turn
-from swarm_mission.mission.sensing import sensor_readings
 from swarm_mission.observe.base import MissionObserver, NullObserver
 from swarm_mission.planning.params import params_from_config
 from swarm_mission.types import Observation, Point
+from swarm_mission.world import SignalField
+from swarm_mission.world.detection import detection_time
+from swarm_mission.world.sensing import sensor_readings
+from swarm_mission.world.starts import robot_starts
 
 from .exhaustive import LawnmowerPlanner
 from .metrics import mapping_error, median, percentile, relative_completion_time, trap_step
@@ -144,7 +144,7 @@ class MissionRun:
         self.max_events = max_events
         self.abandon_after_trap = abandon_after_trap
         self.abandoned = False
-        # the vehicles' homes: the seed's jitter, spread as the stub's vehicles stand (one rule, mission.starts)
+        # the vehicles' homes: the seed's jitter, spread as the stub's vehicles stand (one rule, world.starts)
         starts = robot_starts(config, self.n)
         self.exhaustive = self.variant == "exhaustive"
         if self.exhaustive:

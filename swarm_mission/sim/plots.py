@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from sitl_stub.world import SignalField  # noqa: E402
+from swarm_mission.world import SignalField  # noqa: E402
 from swarm_mission.config import VARIANTS, load_config  # noqa: E402
 
 

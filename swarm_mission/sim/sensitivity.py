@@ -21,7 +21,7 @@ from typing import Callable, Iterable
 import numpy as np
 
 from swarm_mission.config import load_config
-from swarm_mission.mission.starts import robot_starts
+from swarm_mission.world.starts import robot_starts
 from swarm_mission.sim.engine import simulate
 
 

@@ -22,7 +22,7 @@ from types import SimpleNamespace
 import numpy as np
 from scipy.optimize import minimize
 
-from sitl_stub.world import SignalField
+from swarm_mission.world import SignalField
 from swarm_mission.config.schema import Peak
 
 SCALES = {"case2": ("configs/case2.toml", 1.0), "drone": ("configs/case2-drone.toml", 5.0)}

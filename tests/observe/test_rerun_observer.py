@@ -73,7 +73,7 @@ def test_found_event_names_the_finder(recording, fastsim_recording):
 
 
 def test_gp_images_only_at_replans_and_bounded(recording, fastsim_recording, case1_config):
-    from sitl_stub.world import SignalField
+    from swarm_mission.world import SignalField
 
     for robot in fastsim_recording.result["per_robot"]:
         v = robot["robot"]

@@ -31,7 +31,7 @@ def test_each_agent_file_holds_its_own_vehicle(per_agent):
 
 
 def test_merge_gives_one_recording_with_every_vehicle_and_the_truth(per_agent, case1_config, tmp_path):
-    from sitl_stub.world import SignalField
+    from swarm_mission.world import SignalField
 
     _, paths, recording_id, result = per_agent
     out = tmp_path / "mission.rrd"

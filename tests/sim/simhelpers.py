@@ -62,7 +62,7 @@ def case2():
 
 
 def field_rms(config) -> float:
-    from sitl_stub.world import SignalField
+    from swarm_mission.world import SignalField
 
     _, values = SignalField(config.world).grid(100)
     return float(np.sqrt(np.mean(values**2)))

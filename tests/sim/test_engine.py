@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from sitl_stub.world import SignalField
+from swarm_mission.world import SignalField
 from swarm_mission.observe.base import RecordingObserver
 from swarm_mission.sim.engine import simulate
 

@@ -3,7 +3,7 @@ import math
 import pytest
 
 from swarm_mission.sim.engine import simulate
-from swarm_mission.mission.detection import detection_time, first_entry
+from swarm_mission.world.detection import detection_time, first_entry
 from swarm_mission.mission.legs import make_leg
 
 from simhelpers import toward

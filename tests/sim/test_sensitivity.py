@@ -11,7 +11,7 @@ import numpy as np
 
 from swarm_mission.config import load_config
 from swarm_mission.gcs.orchestrator import CLI
-from swarm_mission.mission.starts import robot_starts
+from swarm_mission.world.starts import robot_starts
 from swarm_mission.sim.sensitivity import markdown, moved_homes, perturbation_rows
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sitl_stub.world import SignalField
+from swarm_mission.world import SignalField
 
 pytestmark = [pytest.mark.integration]
 
@@ -39,7 +39,7 @@ def test_signal_is_field_at_true_position_within_noise(make_stub, client):
 
 
 def test_entry_time_along_a_path():
-    from swarm_mission.mission.detection import path_entry_time as _entry_time
+    from swarm_mission.world.detection import path_entry_time as _entry_time
 
     # a chord 3 cm off the centre of a 5 cm disk: entered at x = -4 cm, i.e. 0.96 of the way
     assert _entry_time([(0.0, -1.0, 0.03), (1.0, 0.0, 0.03)], (0.0, 0.0), 0.05) == pytest.approx(0.96)

@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 from swarm_mission.config import DEFAULT_CONFIG
-from swarm_mission.gcs.help_text import config_default
+from swarm_mission.config.help import config_default
 
 
 def register(subparsers) -> None:

@@ -1,4 +1,4 @@
-"""Where each robot starts (pure): the one rule both ways to fly follow.
+"""Where each robot starts (pure): the one rule both simulators follow.
 
 The fast simulator's robots start, and the stub's (or the ArduPilot backend's) vehicles are homed,
 at the same points, so a seed is the same mission whichever simulator flies it:
@@ -11,8 +11,8 @@ at the same points, so a seed is the same mission whichever simulator flies it:
 
 With ``home_spread_m = 0`` (case1, case2: the paper's common start) this is the jittered start
 itself. configs/case2-drone.toml spreads its homes 3 m apart; before this rule the fast simulator
-ignored the spread, and its 3-robot missions were other missions than the full stack's (issue 14's
-consistency check: docs/performance.md, "case2-drone").
+ignored the spread, and its 3-robot missions were other missions than the full stack's (the
+full-stack-vs-fast-simulator consistency check: docs/performance.md, "case2-drone").
 """
 
 from __future__ import annotations

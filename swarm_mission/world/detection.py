@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from typing import Iterable
 
-from .legs import Leg, Point
+from swarm_mission.mission.legs import Leg, Point
 
 # Detection counts a touch at exactly ε: floating-point rounding must not let a lane laid
 # out exactly ε from the source (the lawnmower's worst case) slip past it.

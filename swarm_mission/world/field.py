@@ -1,12 +1,13 @@
-"""Ground truth: the signal field and the source (only sitl_stub/ and the simulators know it)."""
+"""The signal field and the source: the scenario's ground truth (only the simulators, and the ground
+station where it scores a run, know it)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from swarm_mission.config import WorldConfig
-from swarm_mission.mission.detection import within_detection
-from swarm_mission.mission.sensing import sensor_reading
+from swarm_mission.world.detection import within_detection
+from swarm_mission.world.sensing import sensor_reading
 
 
 class SignalField:
