@@ -8,24 +8,27 @@ commands, broadcasts, journal records, observer calls, planning). No asyncio, no
 clock of its own: every time comes in an event (the autopilot's ``time_boot_ms``; the wall,
 for the start barrier's floor, as ``PositionFix.wall_s``).
 
-Rules kept here (each ends in a state-machine event): the takeoff tolerance and deadline
+Rules kept (each ends in a state-machine event): the takeoff tolerance and deadline
 (``ReachedAltitude`` / ``CommandTimedOut(TAKEOFF)``), the start barrier (``ReachedAltitude`` only
 once the swarm is ready), arrival and re-sends of a waypoint (``ArrivedAtWaypoint``), the mission
 clock (``ClockAdvanced``: T_max is the table's), peer expiry, the watchdog's verdict
-(``LinkLost``), the detector (``SourceDetected``); issue 14's firmware rules: the mission fails when
-the autopilot never finishes booting (``AutopilotNotReady``), V is commanded once per GUIDED session
-after its first target (``CommandSpeed``, agent.speed.SpeedCommand), each leg's flown speed is judged
-against V (agent.speed.LegSpeeds), and the refused-ARM back-off (``ArmRefused`` -> ``RetryArm`` or
-``CommandRejected(ARM)``, with the reasons from ``StatusText``; agent.arming.ArmRetry). The phase
-rules — T_max, the stop policy, the ending, its journal record and the final broadcast — are the
-state machine's (``state_machine``).
+(``LinkLost``), the detector (``SourceDetected``); the firmware's start-up and speed rules: the
+mission fails when the autopilot never finishes booting (``AutopilotNotReady``), V is commanded
+once per GUIDED session after its first target (``CommandSpeed``, agent.speed.SpeedCommand), each
+leg's flown speed is judged against V (agent.speed.LegSpeeds), and the refused-ARM back-off
+(``ArmRefused`` -> ``RetryArm`` or ``CommandRejected(ARM)``, with the reasons from ``StatusText``;
+agent.arming.ArmRetry). The phase rules — T_max, the stop policy, the ending, its journal record
+and the final broadcast — are the state machine's (``state_machine``).
 
-By phase, in parts that ``AgentCore`` inherits (one object, one state): agent/core_startup.py
-(connecting, heartbeat, watchdog, arming, takeoff, start barrier), agent/core_transit.py (fixes
-and the autopilot clock, planning results, waypoints and the fence, the speed V),
-agent/core_sharing.py (samples, detector, tunnel in, broadcasts), agent/core_sequence.py (decisions
-due at one instant go in a sequence, as in the paper's simulation); the events and actions are
-agent/core_events.py, re-exported here.
+The rules by phase are parts the core composes, each handed in its constructor only the state
+pieces it reads and writes (agent/core_state.py) and ``Effects``, the one way out:
+``StartUpRules`` (agent/core_startup.py: heartbeat, watchdog, arming, takeoff, start barrier),
+``TransitRules`` and ``TargetSender`` (agent/core_transit.py: fixes and the autopilot clock,
+planning results, waypoints; the fenced target and V), ``SharingRules`` (agent/core_sharing.py:
+samples, detector, tunnel in, broadcasts), ``SequenceRules`` (agent/core_sequence.py: decisions
+due at one instant go in a sequence, as in the paper's simulation). The facade keeps the way in,
+the state machine, the ending and reporting. The events and actions are agent/core_events.py,
+re-exported here.
 """
 
 from __future__ import annotations
@@ -39,14 +42,16 @@ from swarm_mission.agent.core_events import (  # noqa: F401 (re-exported: ac.Pos
     NamedFloat, NamedInt, SwarmNamedInt, TunnelReceived, LinkSilence, PlanComputed, PlanError, SendTarget,
     SendPhase, SendDecision, SendReady, Command, RetryArm, CommandSpeed, StopCommand, Broadcast,
     DECISION_DONE, Plan, Journal, Observe, Note, Finished, TURN_NAME, SendTurn, TurnHoldTimer, TurnHoldDue)
-from swarm_mission.agent.core_sequence import SequenceRules
+from swarm_mission.agent.core_sequence import SequenceRules, SequenceState
 from swarm_mission.agent.core_sharing import SharingRules
 from swarm_mission.agent.core_startup import StartUpRules
-from swarm_mission.agent.core_transit import TransitRules
+from swarm_mission.agent.core_state import (AutopilotState, BarrierState, ClimbState, Effects, MissionStatus,
+                                            ResumeState, Settings, SharingState, TargetState, TransitState)
+from swarm_mission.agent.core_transit import TargetSender, TransitRules
 from swarm_mission.agent.journal import JournalState
 from swarm_mission.agent.speed import LegSpeeds, SpeedCommand
 from swarm_mission.agent.summary import AgentSummary, PlanningTimes
-from swarm_mission.agent.tracking import TargetProgress, VehicleTracker
+from swarm_mission.agent.tracking import VehicleTracker
 from swarm_mission.estimation.kalman import KalmanSettings
 from swarm_mission.geo import arena_frame
 from swarm_mission.mission.decision import DecisionInputs, decision_inputs
@@ -57,10 +62,16 @@ from swarm_mission.planning.params import params_from_config
 from swarm_mission.protocol import tunnel
 
 
-class AgentCore(StartUpRules, TransitRules, SharingRules, SequenceRules):
-    """The facade: the state, the way in (``feed``), the queries the shell makes, the state machine
-    and reporting; the phase handlers are its parts' (agent/core_startup.py, core_transit.py,
-    core_sharing.py)."""
+def _through(part: str, name: str, doc: str = "") -> property:
+    """A core attribute that is a field of one of its state pieces (read, and for tests and the
+    shell's fuzzing, written)."""
+    return property(lambda self: getattr(getattr(self, part), name),
+                    lambda self, value: setattr(getattr(self, part), name, value), doc=doc)
+
+
+class AgentCore:
+    """The facade: the state pieces, the rules composed over them, the way in (``feed``), the
+    queries the shell makes, the state machine and reporting."""
 
     def __init__(self, config, sysid: int, fan_position: int | None = None):
         self.config = cfg = config
@@ -69,61 +80,83 @@ class AgentCore(StartUpRules, TransitRules, SharingRules, SequenceRules):
         self.fan_position = fan_position or sysid  # the place in the first-decision fan, not an identity
         self.params = params_from_config(cfg)
         self.rules = sm.rules_from_config(cfg.agent, sysid, cfg.mission.t_max)
-        self.state = sm.initial_state(self.rules)
         self.frame = arena_frame(cfg.geo.origin_lat, cfg.geo.origin_lon, cfg.geo.origin_alt)
-        self.tracker = VehicleTracker(sysid, self.frame, KalmanSettings.from_agent_config(cfg.agent))
+        self.tracker = tracker = VehicleTracker(sysid, self.frame, KalmanSettings.from_agent_config(cfg.agent))
         self.obs = ObservationSet(sysid)
         self.peers = PeerTable(sysid, cfg.agent.peer_timeout_s)
         self.rng = planner_stream(cfg.mission.seed, self.fan_position)  # the fast simulator's stream for this robot
-        self.max_abs_value = PLAUSIBLE_SIGNAL_FACTOR * cfg.planner.max_signal
-        self.acceptance_m = cfg.agent.acceptance_radius_m or 0.05 * cfg.mission.speed * cfg.mission.horizon
-        self.summary = AgentSummary(sysid=sysid)
+        self.summary = summary = AgentSummary(sysid=sysid)
         self.planning = PlanningTimes()
         self.transitions: list[tuple[float, str, str, str]] = []
-        self.decisions = 0
-        self.batch = 0
-        self.warm_start = None
-        self.planner_memory = None  # the planner's memory between decisions (a restart begins afresh)
-        self.target: tuple[float, float, float] | None = None  # arena x, y, alt above the origin
-        self._last_sent_target: tuple[float, float, float] | None = None  # the fence's fallback for a NaN target
-        self.progress: TargetProgress | None = None
-        self.takeoff_deadline_ms: int | None = None
-        self.takeoff_rel_alt: float | None = None
-        self.last_plan = None
-        self.last_plan_peers: list[int] = []
-        self.last_mode: str | None = None
-        self.last_armed: bool | None = None
-        self.connected = False
-        self.link_lost = False
-        self.detected = False
-        self.peers_ready: set[int] = set()  # peers heard at their layer (READY) or already searching
-        self.barrier_since_ms: int | None = None
-        self.barrier_since_wall: float | None = None
-        self.ready_sent_ms: int | None = None
-        self.final_broadcast_sent = False
-        self.resumed = False
         self.deciding = False  # announced DECIDING = 1 and not yet 0
-        self.finished = False
-        self.journaling = False
-        self.replayed_ending: dict | None = None
-        # issue 14: the firmware's start-up and speed rule (agent/arming.py, agent/speed.py)
-        self.arm_retry = ArmRetry(cfg.agent.arm_ready_timeout_s)  # fed by ArmRefused / StatusText
-        self.speed_command = SpeedCommand()
+        # the state, in the pieces the rules are handed (agent/core_state.py)
+        self.settings = settings = Settings(
+            cfg, sysid, self.rules, cfg.agent.acceptance_radius_m or 0.05 * cfg.mission.speed * cfg.mission.horizon,
+            PLAUSIBLE_SIGNAL_FACTOR * cfg.planner.max_signal)
+        self.mission = mission = MissionStatus(sm.initial_state(self.rules))
+        self.autopilot = AutopilotState()
+        self.climb = ClimbState()
+        self.barrier = BarrierState()
+        self.aim = TargetState()
+        self.leg = TransitState()
+        self.shared = SharingState()
+        self.seq = SequenceState()
+        self.resume = ResumeState()
+        self.arm_retry = ArmRetry(cfg.agent.arm_ready_timeout_s)  # fed by ArmRefused / StatusText (agent/arming.py)
+        self.speed_command = SpeedCommand()  # V once per GUIDED session (agent/speed.py)
         self.leg_speeds = LegSpeeds(cfg.mission.speed)
-        self._init_sequence()  # decisions due at one instant go in a sequence (agent/core_sequence.py)
-        self._out: list = []
+        self.fx = fx = Effects(sysid, tracker, summary, lambda event: self._step(event))
+        # the rules by phase, each handed what it reads and writes
+        self.sequence = SequenceRules(settings, mission, tracker, self.peers, self.seq, fx,
+                                      lambda: self._announce_decision())
+        self.sharing = SharingRules(settings, mission, tracker, self.shared, self.obs, self.peers, self.barrier,
+                                    summary, self.sequence, fx)
+        self.targets = TargetSender(settings, tracker, self.aim, self.speed_command, summary, fx)
+        self.transit = TransitRules(settings, mission, tracker, self.leg, self.aim, self.leg_speeds, self.planning,
+                                    self.peers, summary, self.targets, self.sharing, self.sequence, fx)
+        self.startup = StartUpRules(settings, mission, self.resume, tracker, self.autopilot, self.arm_retry,
+                                    self.climb, self.barrier, summary, self.targets, fx)
+        st, tr, sh, sq = self.startup, self.transit, self.sharing, self.sequence
+        self._handlers = {
+            Connected: st.on_connected, ConnectAborted: self._on_connect_aborted, AutopilotNotReady: self._on_not_ready,
+            SpeedCommanded: self.targets.on_speed_commanded, StatusText: st.on_status_text,
+            ArmRefused: st.on_arm_refused, ArmRetryDue: st.on_arm_retry_due, AutopilotHeartbeat: st.on_heartbeat,
+            PositionFix: self._on_fix, LandedState: st.on_landed_state, NamedFloat: sh.on_named_float,
+            NamedInt: sh.on_named_int, SwarmNamedInt: self._on_swarm_named_int, TunnelReceived: sh.on_tunnel,
+            TurnHoldDue: sq.on_turn_hold_due, LinkSilence: st.on_silence, PlanComputed: tr.on_plan_computed,
+            PlanError: tr.on_plan_error,
+        }
+
+    # the pieces' fields under the names the shell and the tests read
+    state = _through("mission", "state")
+    finished = _through("mission", "finished")
+    journaling = _through("fx", "journaling")
+    connected = _through("autopilot", "connected")
+    link_lost = _through("autopilot", "link_lost")
+    last_mode = _through("autopilot", "last_mode")
+    last_armed = _through("autopilot", "last_armed")
+    target = _through("aim", "target")
+    decisions = _through("leg", "decisions")
+    progress = _through("leg", "progress")
+    last_plan = _through("leg", "last_plan")
+    resumed = _through("resume", "resumed")
+    decision_s = _through("seq", "decision_s")
+    next_s = _through("seq", "next_s")
+    peer_next_s = _through("seq", "peer_next_s")
+    plan_position = _through("seq", "plan_position")
 
     # ===================================================================== the way in
 
     def feed(self, event) -> list:
         """One event in, the actions it calls for out (in order)."""
-        self._out = []
-        handler = _HANDLERS.get(type(event))
+        fx = self.fx
+        fx.out = []
+        handler = self._handlers.get(type(event))
         if handler is not None:  # telemetry is still tracked after the end; the state machine is not fed
-            handler(self, event)
+            handler(event)
         else:  # a state-machine event (CommandRejected, CommandTimedOut, StopRequested, ...)
             self._step(event)
-        out, self._out = self._out, []
+        out, fx.out = fx.out, []
         return out
 
     def restore(self, journal: JournalState | None, journal_path: str | None = None) -> bool:
@@ -144,23 +177,47 @@ class AgentCore(StartUpRules, TransitRules, SharingRules, SequenceRules):
         self.obs.mark_sent_through(journal.sent_through_seq)
         for plan, received in journal.peer_plans.values():
             self.peers.update_plan(plan, received)
-        self.decisions = journal.decisions
-        self.batch = tunnel.next_batch_id(journal.last_batch) if journal.last_batch is not None else 0
+        self.leg.decisions = journal.decisions
+        self.shared.batch = tunnel.next_batch_id(journal.last_batch) if journal.last_batch is not None else 0
         if journal.mission_start_ms is not None:
             self.tracker.start_mission(journal.mission_start_ms)
         if journal.last_waypoint is not None:
-            self.target = (*journal.last_waypoint, self.rules.altitude_m)
-        self.replayed_ending = journal.ending
-        self.resumed = not journal.empty
+            self.aim.target = (*journal.last_waypoint, self.rules.altitude_m)
+        self.resume.replayed_ending = journal.ending
+        self.resume.resumed = not journal.empty
         return False
+
+    # ===================================================================== events the facade routes
+
+    def _on_fix(self, e: PositionFix) -> None:
+        if not self.tracker.position_fix(e.time_boot_ms, e.lat_e7, e.lon_e7, e.alt_mm, e.relative_alt_mm,
+                                         e.vn_cms, e.ve_cms):
+            return
+        self.transit.flown_speed(e.vn_cms, e.ve_cms)
+        phase, now_ms = self.state.phase, self.tracker.clock.now_ms  # everything on the autopilot clock
+        self.startup.at_fix(phase, now_ms, e.wall_s)  # the takeoff, the start barrier
+        self.transit.at_fix(phase, now_ms)  # arrival, re-send, T_max's clock, peer expiry, the sequence
+
+    def _on_swarm_named_int(self, e: SwarmNamedInt) -> None:
+        if e.name == TURN_NAME:
+            return self.sequence.on_turn_announced(e.sender, e.value)  # the decision sequence
+        if e.name == READY_NAME:
+            self.startup.peer_ready(e.sender, e.value)  # the start barrier
+
+    def _on_connect_aborted(self, e: ConnectAborted) -> None:
+        self._finish(False, f"stopped while waiting for {e.waiting_for}" if e.waiting_for
+                     else "stopped before the vehicle answered")
+
+    def _on_not_ready(self, e: AutopilotNotReady) -> None:
+        # nothing that changes state before "ArduPilot Ready": a mode set earlier reverts
+        self._finish(False, f"the autopilot did not finish booting within {e.timeout_s:g} s")
 
     # ===================================================================== queries the shell makes
 
     @property
     def recording(self) -> bool:
         """Samples count from the mission start until the mission starts ending."""
-        return (self.tracker.started and not self.state.ending and self.state.phase in (
-            sm.Phase.FIRST_DECISION, sm.Phase.TRANSIT, sm.Phase.PLANNING, sm.Phase.OPERATOR_CONTROL))
+        return self.mission.recording(self.tracker.started)
 
     def command_took_effect(self, command: sm.Command) -> bool | None:
         """Whether an accepted command shows in the heartbeat; None: it has no visible effect to wait for."""
@@ -184,11 +241,28 @@ class AgentCore(StartUpRules, TransitRules, SharingRules, SequenceRules):
         t = self.tracker.mission_time()
         return decision_inputs(position, self.obs, self.peers, t, fan_position=self.fan_position,
                                n_robots=self.config.mission.robots, first=first, decisions_made=self.decisions,
-                               warm_start=self.warm_start, memory=self.planner_memory)
+                               warm_start=self.leg.warm_start, memory=self.leg.planner_memory)
+
+    def silence_counts(self, silent_s: float) -> bool:
+        """Whether the watchdog's measured silence is worth a ``LinkSilence`` event."""
+        return self.startup.silence_counts(silent_s)
 
     @property
     def raw_clock_ms(self) -> int | None:
         return self.tracker.clock.raw_ms
+
+    # the actions of one rule, outside an event (the shell's send path; tests of the fence)
+    def takeoff(self, altitude_m: float) -> list:
+        """The Takeoff action's effect, as actions."""
+        return self.fx.capture(self.startup.takeoff, altitude_m)
+
+    def send_waypoint(self, waypoint, altitude_m: float) -> list:
+        """SendWaypoint's effect, as actions."""
+        return self.fx.capture(self.transit.send_waypoint, waypoint, altitude_m)
+
+    def note(self, text: str) -> list:
+        """A shell's line for the summary, log and observer (a command's outcome, a stop failure)."""
+        return self.fx.capture(self.fx.note, text)
 
     # ===================================================================== the state machine
 
@@ -198,54 +272,52 @@ class AgentCore(StartUpRules, TransitRules, SharingRules, SequenceRules):
         self.state, actions = sm.step(self.state, event)
         for action in actions:
             self._execute(action)
-        self._sequence_upkeep()
+        self.sequence.upkeep()
         self._announce_decision()
 
     def _execute(self, action) -> None:
-        C = sm.Command
+        C, fx = sm.Command, self.fx
         if isinstance(action, sm.LogTransition):
             self._on_transition(action)
         elif isinstance(action, sm.SetMode):
-            self._out.append(Command(C.SET_GUIDED, mode=action.mode))
+            fx.emit(Command(C.SET_GUIDED, mode=action.mode))
         elif isinstance(action, sm.Arm):  # the window left: none after a final refusal
-            self._out.append(self._arm_command(self.arm_retry.last_s))
+            fx.emit(self.startup.arm_command(self.arm_retry.last_s))
         elif isinstance(action, sm.Takeoff):
-            self._takeoff(action.altitude_m)
+            self.startup.takeoff(action.altitude_m)
         elif isinstance(action, sm.StartPlanning):
-            self._begin_plan(action.request_id, action.first)  # now, or after the peers ahead (core_sequence)
+            self.sequence.begin_plan(action.request_id, action.first)  # now, or after the peers ahead
         elif isinstance(action, sm.SendWaypoint):
-            self._send_waypoint(action.waypoint, action.altitude_m)
+            self.transit.send_waypoint(action.waypoint, action.altitude_m)
         elif isinstance(action, sm.BroadcastFound):
-            # stamped with the detection's own instant (the detector's time_boot_ms), not the latest fix
-            stamp = self.summary.t_found if self.detected and self.summary.t_found is not None \
-                else self.tracker.mission_time()
-            self._out.append(Broadcast(tunnel.FoundReport(self.sysid, self._next_batch(), stamp, action.position)))
+            self.sharing.broadcast_found(action.position)
         elif isinstance(action, sm.ReturnToLaunch):
-            self._out.append(Command(C.RTL))
+            fx.emit(Command(C.RTL))
         elif isinstance(action, sm.Land):
-            self._out.append(Command(C.LAND))
+            fx.emit(Command(C.LAND))
         elif isinstance(action, sm.StopVehicle):
-            self._note(f"stop requested: commanding {action.command.value.upper()}")
-            self._out.append(StopCommand(action.command))
+            fx.note(f"stop requested: commanding {action.command.value.upper()}")
+            fx.emit(StopCommand(action.command))
         elif isinstance(action, sm.JournalEnding):
             pos = list(self.summary.found_position) if self.summary.found_position else None
-            self._journal("append", "ending", reason=action.text, why=action.reason.value, by=self.summary.found_by,
-                          pos=pos)
+            fx.journal("append", "ending", reason=action.text, why=action.reason.value, by=self.summary.found_by,
+                       pos=pos)
         elif isinstance(action, sm.BroadcastFinal):
-            self._broadcast_final()
+            self.sharing.broadcast_final()
         elif isinstance(action, sm.MissionEnded):
             self._finish(action.success, action.reason)
 
     def _on_transition(self, a: sm.LogTransition) -> None:
+        fx = self.fx
         t = self.tracker.mission_time()
         self.transitions.append((t, a.from_phase.value, a.to_phase.value, a.reason))
-        self._out.append(Note(f"[t={t:.1f}] {a.from_phase.value} -> {a.to_phase.value}: {a.reason}"))
+        fx.emit(Note(f"[t={t:.1f}] {a.from_phase.value} -> {a.to_phase.value}: {a.reason}"))
         if not self.tracker.started and a.to_phase in (sm.Phase.FIRST_DECISION, sm.Phase.PLANNING):
             start = self.tracker.start_mission()
-            self._journal("append", "start", ms=start)
+            fx.journal("append", "start", ms=start)
             t = 0.0
-        self._observe("on_state", self.sysid, t, a.to_phase.value, a.reason)
-        self._out.append(SendPhase(PHASE_INDEX[a.to_phase], f"{a.to_phase.value}: {a.reason}"))
+        fx.observe("on_state", self.sysid, t, a.to_phase.value, a.reason)
+        fx.emit(SendPhase(PHASE_INDEX[a.to_phase], f"{a.to_phase.value}: {a.reason}"))
 
     def _announce_decision(self) -> None:
         """DECIDING = 1 to our own autopilot as a decision begins (arrival, mission start), 0 once
@@ -253,57 +325,34 @@ class AgentCore(StartUpRules, TransitRules, SharingRules, SequenceRules):
         clock meanwhile (sitl_stub's lockstep); a real autopilot forwards or ignores it. Waiting for
         peers ahead in the sequence is inside a decision only once they have all arrived: before
         that, their legs must go on (agent/core_sequence.py)."""
-        deciding = self.state.phase in DECIDING_PHASES and not self.finished and (self.turn is None or self.turn.holding)
+        turn = self.seq.turn
+        deciding = self.state.phase in DECIDING_PHASES and not self.finished and (turn is None or turn.holding)
         if deciding == self.deciding or not self.agent_cfg.announce_decisions:
             return
         self.deciding = deciding
         if deciding:
-            self._out.append(SendDecision(DECIDING, self.raw_clock_ms))
+            self.fx.emit(SendDecision(DECIDING, self.raw_clock_ms))
         elif not self.finished:
-            self._out.append(Broadcast(DECISION_DONE))  # behind the plan's PeerUpdate
+            self.fx.emit(Broadcast(DECISION_DONE))  # behind the plan's PeerUpdate
         else:
-            self._out.append(SendDecision(DONE, self.raw_clock_ms))
+            self.fx.emit(SendDecision(DONE, self.raw_clock_ms))
 
     def _finish(self, success: bool, reason: str) -> None:
         if self.finished:
             return
-        self._broadcast_final()
+        fx = self.fx
+        self.sharing.broadcast_final()
         self.finished = True
         if self.deciding:  # a decision the mission's end cut short
             self.deciding = False
-            self._out.append(SendDecision(DONE, self.raw_clock_ms))
+            fx.emit(SendDecision(DONE, self.raw_clock_ms))
         self.summary.success, self.summary.reason = success, reason
-        self._journal("append", "end", success=success, reason=reason, phase=self.state.phase.value)
-        self._journal("sync")
-        self._note(f"mission over ({'success' if success else 'failure'}): {reason}")
-        self._out.append(Finished())
+        fx.journal("append", "end", success=success, reason=reason, phase=self.state.phase.value)
+        fx.journal("sync")
+        fx.note(f"mission over ({'success' if success else 'failure'}): {reason}")
+        fx.emit(Finished())
 
     # ===================================================================== reporting
-
-    def _journal(self, method: str, *args, **kwargs) -> None:
-        if self.journaling:
-            self._out.append(Journal(method, args, tuple(kwargs.items())))
-
-    def _note(self, text: str) -> None:
-        self.summary.events.append(text)
-        self._out.append(Note(text))
-        self._observe("on_event", self.sysid, self.tracker.mission_time(), text)
-
-    def _observe(self, method: str, *args) -> None:
-        self._out.append(Observe(method, args))
-
-    def note(self, text: str) -> list:
-        """A shell's line for the summary, log and observer (a command's outcome, a stop failure)."""
-        return self._actions_of(self._note, text)
-
-    def _actions_of(self, rule, *args) -> list:
-        """The actions ``rule(*args)`` emits, apart from those of the event being handled."""
-        saved, self._out = self._out, []
-        try:
-            rule(*args)
-            return self._out
-        finally:
-            self._out = saved
 
     def fill_summary(self, wall_s: float) -> AgentSummary:
         s = self.summary
@@ -323,18 +372,5 @@ class AgentCore(StartUpRules, TransitRules, SharingRules, SequenceRules):
         r = self.arm_retry
         s.arming = {"refusals": r.refusals, "reasons": list(r.reasons), "timeout_s": r.give_up_after_s}
         s.leg_speed = self.leg_speeds.summary()
-        s.sequence = self.sequence.as_dict()
+        s.sequence = self.sequence.counts.as_dict()
         return s
-
-
-_HANDLERS = {
-    Connected: AgentCore._on_connected, ConnectAborted: AgentCore._on_connect_aborted,
-    AutopilotNotReady: AgentCore._on_not_ready, SpeedCommanded: AgentCore._on_speed_commanded,
-    StatusText: AgentCore._on_status_text, ArmRefused: AgentCore._on_arm_refused,
-    ArmRetryDue: AgentCore._on_arm_retry_due,
-    AutopilotHeartbeat: AgentCore._on_heartbeat, PositionFix: AgentCore._on_fix, LandedState: AgentCore._on_landed_state,
-    NamedFloat: AgentCore._on_named_float, NamedInt: AgentCore._on_named_int,
-    SwarmNamedInt: AgentCore._on_swarm_named_int, TunnelReceived: AgentCore._on_tunnel,
-    TurnHoldDue: AgentCore._on_turn_hold_due,
-    LinkSilence: AgentCore._on_silence, PlanComputed: AgentCore._on_plan_computed, PlanError: AgentCore._on_plan_error,
-}

@@ -32,9 +32,11 @@ link came back, GUIDED again, a resumed agent) takes its nominal instant from th
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 from swarm_mission.agent.core_events import DECIDING_PHASES, Plan, SendTurn, TurnHoldDue, TurnHoldTimer
 from swarm_mission.agent import state_machine as sm
+from swarm_mission.agent.core_state import Effects, MissionStatus, Settings
 from swarm_mission.mission.schedule import next_decision_time, peers_ahead, turn, turn_stamp_ms
 
 BATCH_GRACE_S = 0.25  # mission s a peer's batch may take to complete after its plan fragment (one burst)
@@ -74,168 +76,196 @@ class SequenceCounts:
                 "waited_for": {str(k): v for k, v in sorted(self.waited_for.items())}}
 
 
-class SequenceRules:
-    """``AgentCore``'s sequence handlers (state: ``decision_s``, ``next_s``, ``peer_next_s``, ``turn``)."""
+@dataclass
+class SequenceState:
+    """The sequence's bookkeeping. Written by ``SequenceRules``."""
 
-    def _init_sequence(self) -> None:
-        self.sequencing = self.agent_cfg.decide_in_sequence and self.config.mission.robots > 1
-        self.decision_s: float | None = None  # the open decision's nominal instant (None: no decision open)
-        self.next_s: float | None = None  # our next decision's nominal instant, from our last plan
-        self.arrived_on_schedule = False  # the open decision ends a leg (it is on the nominal clock)
-        self.plan_position = None  # where the last plan was made: its leg's planned start
-        self.peer_next_s: dict[int, float] = {}  # peer sysid -> its next decision's nominal instant
-        self.peer_arrived_ms: dict[int, int] = {}  # peer sysid -> the decision it last said it arrived for (SWTURN, ms)
-        self.turn: TurnWait | None = None
-        self.turn_hold_serial = 0
-        self.sequence = SequenceCounts(enabled=self.sequencing)
+    decision_s: float | None = None  # the open decision's nominal instant (None: no decision open)
+    next_s: float | None = None  # our next decision's nominal instant, from our last plan
+    arrived_on_schedule: bool = False  # the open decision ends a leg (it is on the nominal clock)
+    plan_position: Any = None  # where the last plan was made: its leg's planned start
+    peer_next_s: dict[int, float] = field(default_factory=dict)  # peer sysid -> its next decision's nominal instant
+    peer_arrived_ms: dict[int, int] = field(default_factory=dict)  # peer sysid -> the decision it last said it arrived for (SWTURN, ms)
+    turn: TurnWait | None = None
+    turn_hold_serial: int = 0
+
+
+class SequenceRules:
+    """The waits for the peers ahead, SWTURN, holding the clock.
+
+    Reads ``settings``, ``mission`` (the plan request, the phase, the end), ``tracker`` (mission
+    time), ``peers`` (who is alive, who found). Writes ``seq`` and ``counts`` (the summary's
+    ``sequence``). Emits through ``fx``; ``announce`` is the core's DECIDING rule, asked again
+    whenever a hold begins or ends."""
+
+    def __init__(self, settings: Settings, mission: MissionStatus, tracker, peers, seq: SequenceState,
+                 fx: Effects, announce):
+        self.settings, self.mission, self.tracker, self.peers = settings, mission, tracker, peers
+        self.seq, self.fx, self.announce = seq, fx, announce
+        self.sequencing = settings.agent.decide_in_sequence and settings.mission.robots > 1
+        self.counts = SequenceCounts(enabled=self.sequencing)
 
     # ===================================================================== our decision
 
-    def _begin_plan(self, request_id: int, first: bool) -> None:
+    def begin_plan(self, request_id: int, first: bool) -> None:
         """The state machine's StartPlanning: plan now, or once the peers ahead have planned."""
-        new = self.decision_s is None  # else a retry of a failed plan: it keeps its instant
+        q, counts = self.seq, self.counts
+        new = q.decision_s is None  # else a retry of a failed plan: it keeps its instant
         if new:
-            self.decision_s = self._nominal_instant(first)
+            q.decision_s = self._nominal_instant(first)
         plan = Plan(request_id, first)
         if not self.sequencing or first:  # the first decision is the fan: it reads no peer's plan
-            return self._out.append(plan)
+            return self.fx.emit(plan)
         if new:
-            self._out.append(SendTurn(turn_stamp_ms(self.decision_s)))  # at our waypoint: peers waiting may hold
+            self.fx.emit(SendTurn(turn_stamp_ms(q.decision_s)))  # at our waypoint: peers waiting may hold
         now = self.tracker.mission_time()
-        live = {p: due for p, due in self.peer_next_s.items()
+        live = {p: due for p, due in q.peer_next_s.items()
                 if self.peers.is_alive(p, now) and self.peers.peers[p].found is None}
-        ahead = peers_ahead(self.decision_s, self.sysid, live, self.config.mission.horizon)
+        ahead = peers_ahead(q.decision_s, self.settings.sysid, live, self.settings.mission.horizon)
         if not ahead:
-            return self._out.append(plan)
-        self.turn = TurnWait(request_id, now, now + self.agent_cfg.sequence_wait_s, set(ahead))
-        self.sequence.waits += 1
+            return self.fx.emit(plan)
+        q.turn = TurnWait(request_id, now, now + self.settings.agent.sequence_wait_s, set(ahead))
+        counts.waits += 1
         for peer in ahead:
-            self.sequence.waited_for[peer] = self.sequence.waited_for.get(peer, 0) + 1
+            counts.waited_for[peer] = counts.waited_for.get(peer, 0) + 1
         self._update_hold()
 
     def _nominal_instant(self, first: bool) -> float:
+        q = self.seq
         if first:
             return 0.0  # the mission start: every first decision is at nominal 0
-        if self.arrived_on_schedule and self.next_s is not None:
-            self.arrived_on_schedule = False
-            self.sequence.decisions_on_schedule += 1
-            return self.next_s
-        self.sequence.decisions_off_schedule += 1
+        if q.arrived_on_schedule and q.next_s is not None:
+            q.arrived_on_schedule = False
+            self.counts.decisions_on_schedule += 1
+            return q.next_s
+        self.counts.decisions_off_schedule += 1
         return self.tracker.mission_time()
 
-    def _schedule_next(self, waypoint) -> float | None:
+    def leg_arrived(self) -> None:
+        """The vehicle arrived at its waypoint: the decision it opens is on the nominal clock."""
+        self.seq.arrived_on_schedule = True
+
+    def plan_made(self, position) -> None:
+        """A plan came back, made at ``position``: its leg's planned start (the schedule's duration)."""
+        self.seq.plan_position = position
+
+    def schedule_next(self, waypoint) -> float | None:
         """At our waypoint's send: the decision is over; the next one's nominal instant (broadcast)."""
-        decision_s, self.decision_s = self.decision_s, None
-        if decision_s is None or self.plan_position is None:
-            self.next_s = None
+        q = self.seq
+        decision_s, q.decision_s = q.decision_s, None
+        if decision_s is None or q.plan_position is None:
+            q.next_s = None
             return None
-        m = self.config.mission
-        self.next_s = next_decision_time(decision_s, self.plan_position, waypoint, m.speed, m.sensor_rate)
-        return self.next_s
+        m = self.settings.mission
+        q.next_s = next_decision_time(decision_s, q.plan_position, waypoint, m.speed, m.sensor_rate)
+        return q.next_s
 
     # ===================================================================== holding the clock
 
-    def _on_turn_announced(self, sender: int, decision_ms: int) -> None:
+    def on_turn_announced(self, sender: int, decision_ms: int) -> None:
         """A peer's SWTURN: it is at its waypoint for its decision due at ``decision_ms``."""
-        self.peer_arrived_ms[sender] = int(decision_ms)
+        self.seq.peer_arrived_ms[sender] = int(decision_ms)
         self._update_hold()
 
     def _update_hold(self) -> None:
         """Hold (count as inside a decision) while every peer ahead we still wait for has arrived."""
-        t = self.turn
+        q = self.seq
+        t = q.turn
         if t is None:
             return
         want = not t.hold_expired and all(
-            p in self.peer_next_s and self.peer_arrived_ms.get(p) == turn_stamp_ms(self.peer_next_s[p])
+            p in q.peer_next_s and q.peer_arrived_ms.get(p) == turn_stamp_ms(q.peer_next_s[p])
             for p in t.waiting)
         if want == t.holding:
             return
         t.holding = want
         if want:
-            self.sequence.holds += 1
+            self.counts.holds += 1
             self._start_hold_timer()
-        self._announce_decision()
+        self.announce()
 
     def _start_hold_timer(self) -> None:
         """The hold's wall allowance starts (again): a TurnHoldDue of an older serial is ignored."""
-        self.turn_hold_serial += 1
-        self._out.append(TurnHoldTimer(self.turn_hold_serial, self.agent_cfg.sequence_hold_s))
+        self.seq.turn_hold_serial += 1
+        self.fx.emit(TurnHoldTimer(self.seq.turn_hold_serial, self.settings.agent.sequence_hold_s))
 
-    def _on_turn_hold_due(self, e: TurnHoldDue) -> None:
-        t = self.turn
-        if t is None or not t.holding or e.serial != self.turn_hold_serial:
+    def on_turn_hold_due(self, e: TurnHoldDue) -> None:
+        t = self.seq.turn
+        if t is None or not t.holding or e.serial != self.seq.turn_hold_serial:
             return
-        self.sequence.holds_expired += 1
+        self.counts.holds_expired += 1
         t.hold_expired = True
         self._update_hold()
 
     # ===================================================================== peers' plans, the clock
 
-    def _peer_plan_in(self, sender: int, batch: int, next_s: float | None) -> None:
+    def peer_plan_in(self, sender: int, batch: int, next_s: float | None) -> None:
         """A peer's newest plan (the peer table kept it): its next decision; our wait may be over."""
+        q = self.seq
         if next_s is None:
-            self.peer_next_s.pop(sender, None)
+            q.peer_next_s.pop(sender, None)
         else:
-            self.peer_next_s[sender] = next_s
-        t = self.turn
+            q.peer_next_s[sender] = next_s
+        t = q.turn
         if t is None or sender not in t.waiting:
             return
-        if next_s is not None and turn(next_s, sender) < turn(self.decision_s, self.sysid):
+        if next_s is not None and turn(next_s, sender) < turn(q.decision_s, self.settings.sysid):
             return  # a plan from before its turn (late, reordered): still ahead of us
         t.waiting.discard(sender)
         t.batches[sender] = (batch, self.tracker.mission_time() + BATCH_GRACE_S)
         if t.holding:  # progress: the hold's wall allowance counts from here (a slow planner ahead is no loss)
             self._start_hold_timer()
-        self._sequence_check()
+        self._check()
         self._update_hold()  # the peers left may all have arrived
 
-    def _peer_batch_complete(self, sender: int, batch: int) -> None:
-        t = self.turn
+    def peer_batch_complete(self, sender: int, batch: int) -> None:
+        t = self.seq.turn
         if t is not None and t.batches.get(sender, (None,))[0] == batch:
             del t.batches[sender]
-            self._sequence_check()
+            self._check()
 
-    def _sequence_tick(self, now: float) -> None:
+    def tick(self, now: float) -> None:
         """At each fix: the wait's deadline, the batches' grace."""
-        t = self.turn
+        t = self.seq.turn
         if t is None:
             return
         if now >= t.deadline_s:
-            self.sequence.timeouts += 1
+            self.counts.timeouts += 1
             who = sorted(t.waiting | set(t.batches))
-            self._note(f"sequence: no plan from peer(s) {who} within {self.agent_cfg.sequence_wait_s:g} s: "
-                       "deciding without it")
+            self.fx.note(f"sequence: no plan from peer(s) {who} within {self.settings.agent.sequence_wait_s:g} s: "
+                         "deciding without it")
             t.waiting.clear()
             t.batches.clear()
         for peer, (_, grace_end) in list(t.batches.items()):
             if now >= grace_end:
-                self.sequence.batch_grace_used += 1
+                self.counts.batch_grace_used += 1
                 del t.batches[peer]
-        self._sequence_check()
+        self._check()
 
-    def _sequence_check(self) -> None:
+    def _check(self) -> None:
         """Our turn, once nobody ahead is left: plan (DECIDING from here on)."""
-        t = self.turn
+        t = self.seq.turn
         if t is None or t.waiting or t.batches:
             return
         self._end_turn_wait()
-        if t.request_id == self.state.plan_request and self.state.phase is sm.Phase.PLANNING and not self.finished:
-            self._out.append(Plan(t.request_id, False))
-        self._announce_decision()  # (already DECIDING if the wait held the clock)
+        state = self.mission.state
+        if t.request_id == state.plan_request and state.phase is sm.Phase.PLANNING and not self.mission.finished:
+            self.fx.emit(Plan(t.request_id, False))
+        self.announce()  # (already DECIDING if the wait held the clock)
 
-    def _sequence_upkeep(self) -> None:
+    def upkeep(self) -> None:
         """After every transition: a wait whose decision is gone (the mission ending, a re-plan) ends."""
-        t = self.turn
-        if t is not None and (self.finished or self.state.phase is not sm.Phase.PLANNING
-                              or self.state.plan_request != t.request_id):
+        t, state = self.seq.turn, self.mission.state
+        if t is not None and (self.mission.finished or state.phase is not sm.Phase.PLANNING
+                              or state.plan_request != t.request_id):
             self._end_turn_wait()
-        if self.state.phase not in DECIDING_PHASES:  # the decision is over (sent, or cut short)
-            self.decision_s = None
+        if state.phase not in DECIDING_PHASES:  # the decision is over (sent, or cut short)
+            self.seq.decision_s = None
 
     def _end_turn_wait(self) -> None:
-        t, self.turn = self.turn, None
+        t, self.seq.turn = self.seq.turn, None
         if t is None:
             return
         waited = max(0.0, self.tracker.mission_time() - t.since_s)
-        self.sequence.waited_s += waited
-        self.sequence.longest_s = max(self.sequence.longest_s, waited)
+        self.counts.waited_s += waited
+        self.counts.longest_s = max(self.counts.longest_s, waited)
