@@ -17,7 +17,7 @@ PURE_FORBIDDEN = {"socket", "asyncio", "threading", "time", "rerun", "pymavlink"
                   "swarm_mission.observe", "swarm_mission.agent.shell"}
 PURE_PATHS = ["planning", "estimation", "geo.py", "types.py", "mission", "world", "agent/state_machine.py", "agent/core.py",
               "agent/core_events.py", "agent/core_startup.py", "agent/core_transit.py", "agent/core_sharing.py", "agent/core_sequence.py",
-              "agent/arming.py", "agent/speed.py"]
+              "agent/core_state.py", "agent/handoff.py", "agent/arming.py", "agent/speed.py"]
 # The tunnel codec uses pymavlink's generated classes at most as a codec, never a connection.
 CODEC_FORBIDDEN = PURE_FORBIDDEN - {"pymavlink"} | {"pymavlink.mavutil"}
 # The scenario's ground truth (swarm_mission/world/: field, source, detector's and sensor's truth,
@@ -85,6 +85,19 @@ def test_pure_cores_do_no_io(rel):
     if not paths:
         pytest.skip(f"{rel} not present yet")
     assert violations(paths, PURE_FORBIDDEN) == []
+
+
+def test_every_part_of_the_agent_core_is_pure():
+    """The agent core's parts (agent/core*.py) and the firmware hand-offs are listed pure; the
+    parts take their state in their constructors, so none imports the facade (agent/core.py)."""
+    listed = {p for rel in PURE_PATHS for p in modules_under(rel)}
+    parts = sorted((PKG / "agent").glob("core_*.py"))
+    assert [p.name for p in [*parts, PKG / "agent" / "handoff.py"] if p not in listed] == []
+    assert violations(parts, {"swarm_mission.agent.core"}) == []
+
+
+def test_agent_shell_is_thin():
+    assert len((PKG / "agent" / "shell.py").read_text().splitlines()) <= 400
 
 
 def test_planning_core_exists_and_is_pure():

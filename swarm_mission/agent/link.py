@@ -41,6 +41,7 @@ from pymavlink import mavutil  # noqa: E402
 mavutil.set_dialect("ardupilotmega")
 mav = mavutil.mavlink
 
+from swarm_mission.agent import handoff  # noqa: E402
 from swarm_mission.agent.arming import autopilot_ready, position_estimate_ready  # noqa: E402
 from swarm_mission.protocol.signing import (ACCEPTING, AUTOPILOT_LINK_ID, SignatureVerifier,  # noqa: E402
                                             advance_timestamp, configure_codec, counters_dict, signing_timestamp)
@@ -385,10 +386,7 @@ class AutopilotLink:
     def _from_our_vehicle(self, msg) -> bool:
         return msg.get_srcSystem() == self.sysid
 
-    @staticmethod
-    def is_autopilot_heartbeat(msg) -> bool:
-        return (msg.get_srcComponent() == mav.MAV_COMP_ID_AUTOPILOT1 and msg.autopilot != mav.MAV_AUTOPILOT_INVALID
-                and msg.type not in (mav.MAV_TYPE_GCS, mav.MAV_TYPE_ONBOARD_CONTROLLER))
+    is_autopilot_heartbeat = staticmethod(handoff.is_autopilot_heartbeat)
 
     def _on_any(self, msg) -> None:
         if msg.get_srcComponent() != mav.MAV_COMP_ID_AUTOPILOT1:

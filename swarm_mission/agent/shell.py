@@ -17,10 +17,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from swarm_mission.agent import core as ac
+from swarm_mission.agent import handoff
 from swarm_mission.agent import state_machine as sm
 from swarm_mission.agent.commands import CommandRunner
 from swarm_mission.agent.journal import Journal, journal_path, replay
-from swarm_mission.agent.link import AutopilotLink, ConnectError, mav, mode_name
+from swarm_mission.agent.link import AutopilotLink, ConnectError, mode_name
 from swarm_mission.agent.summary import AgentSummary, add_link_counters
 from swarm_mission.agent.swarm_link import SwarmLink
 from swarm_mission.config import MissionConfig
@@ -170,23 +171,20 @@ class MissionAgent:
             log.exception("agent %d: handling %r failed", self.sysid, event)
 
     def _register_handlers(self) -> None:
+        """Each message the links dispatch, handed over as the core's event (agent/handoff.py decides what it says)."""
         on = self.link.link.on
-        on("HEARTBEAT", lambda m: AutopilotLink.is_autopilot_heartbeat(m) and self.feed(
-            ac.AutopilotHeartbeat(mode_name(m), bool(m.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED))))
-        on("GLOBAL_POSITION_INT", lambda m: self.feed(ac.PositionFix(
-            m.time_boot_ms, m.lat, m.lon, m.alt, m.relative_alt, m.vx, m.vy, time.monotonic())))
-        on("EXTENDED_SYS_STATE", lambda m: self.feed(ac.LandedState(m.landed_state)))
-        on("NAMED_VALUE_FLOAT", lambda m: self.feed(ac.NamedFloat(_name(m), m.time_boot_ms, float(m.value))))
-        on("NAMED_VALUE_INT", lambda m: self.feed(ac.NamedInt(_name(m), m.time_boot_ms, int(m.value))))
+        on("HEARTBEAT", lambda m: (event := handoff.heartbeat(m, mode_name)) is not None and self.feed(event))
+        on("GLOBAL_POSITION_INT", lambda m: self.feed(handoff.position_fix(m, time.monotonic())))
+        on("EXTENDED_SYS_STATE", lambda m: self.feed(handoff.landed_state(m)))
+        on("NAMED_VALUE_FLOAT", lambda m: self.feed(handoff.named_float(m)))
+        on("NAMED_VALUE_INT", lambda m: self.feed(handoff.named_int(m)))
         on("STATUSTEXT", self._on_statustext)
-        self.swarm.link.on("NAMED_VALUE_INT", lambda m: self.feed(
-            ac.SwarmNamedInt(_name(m), m.get_srcSystem(), int(m.value))))
+        self.swarm.link.on("NAMED_VALUE_INT", lambda m: self.feed(handoff.swarm_named_int(m)))
 
     def _on_statustext(self, msg) -> None:
-        text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("ascii", "replace")
-        text = text.rstrip("\x00")
-        log.info("vehicle %d says: %s", self.sysid, text)
-        self.feed(ac.StatusText(text))  # while arming, the core keeps the refusal reasons
+        event = handoff.status_text(msg)
+        log.info("vehicle %d says: %s", self.sysid, event.text)
+        self.feed(event)  # while arming, the core keeps the refusal reasons
 
     def _on_tunnel_event(self, event) -> None:
         self.feed(ac.TunnelReceived(event))
@@ -228,11 +226,7 @@ class MissionAgent:
             # for it lets time run again, before we wait for telemetry below
             self._send_decision(decision.DONE, self.core.raw_clock_ms)
         self.swarm.send_heartbeat()
-        rates = {mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: a.position_rate_hz, mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 2.0,
-                 mav.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
-                 # issue 14: the EKF's state (when to arm) and the boot clock's place on a common one
-                 mav.MAVLINK_MSG_ID_EKF_STATUS_REPORT: 1.0, mav.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0}
-        streams = await self._unless_stopped(self.link.request_streams(rates))
+        streams = await self._unless_stopped(self.link.request_streams(handoff.stream_rates(a.position_rate_hz)))
         if streams is STOPPED:
             return self.feed(ac.ConnectAborted("the stream requests to be answered"))
         self.summary.stream_request = streams
@@ -243,8 +237,7 @@ class MissionAgent:
             return self.feed(ac.AutopilotNotReady(a.arm_ready_timeout_s))
         if await self._unless_stopped(self._startup_telemetry()) is STOPPED:
             return self.feed(ac.ConnectAborted("the first position and landed state"))
-        heartbeat = self.link.heartbeat or heartbeat
-        self.feed(ac.Connected(mode_name(heartbeat), bool(heartbeat.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)))
+        self.feed(handoff.connected(self.link.heartbeat or heartbeat, mode_name))
 
     async def _startup_telemetry(self) -> None:
         """Up to STARTUP_TELEMETRY_WAIT_S for the first position and landed state (to judge "airborne")."""
@@ -274,8 +267,7 @@ class MissionAgent:
             elif kind is ac.SendDecision:
                 self._send_decision(action.value, action.stamp_ms)
             elif kind is ac.SendReady:
-                self.swarm.link.send(self.swarm.link.mav.named_value_int_encode(
-                    action.stamp_ms, ac.READY_NAME.encode(), 1))
+                self.swarm.send_named_int(ac.READY_NAME, 1, action.stamp_ms)
             elif kind is ac.Command and self.commands is not None:
                 self._spawn(self.commands.run(action), action.command.value)
             elif kind is ac.RetryArm and self.commands is not None:
@@ -289,8 +281,7 @@ class MissionAgent:
             elif kind is ac.Plan:
                 self._plans.put_nowait(action)
             elif kind is ac.SendTurn:
-                self.swarm.link.send(self.swarm.link.mav.named_value_int_encode(
-                    self.core.raw_clock_ms or 0, ac.TURN_NAME.encode(), int(action.decision_ms)))
+                self.swarm.send_named_int(ac.TURN_NAME, action.decision_ms, self.core.raw_clock_ms or 0)
             elif kind is ac.TurnHoldTimer:
                 self._spawn(self._after_wall(action.wall_s, ac.TurnHoldDue(action.serial)), "turn-hold")
             elif kind is ac.Finished:  # ends the tunnel and planner tasks, and wakes the driver
@@ -381,7 +372,7 @@ class MissionAgent:
             rate = self.link.clock_rate.rate
             await asyncio.sleep(min(0.25, max(0.01, timeout / (4.0 * rate))))
             silent, wall = self.link.silence(loop.time())
-            if self.core.connected and not self.core.link_lost and silent > timeout:
+            if self.core.silence_counts(silent):  # the core's verdict follows on the event
                 self._post(ac.LinkSilence(silent, wall, rate))
 
     # ===================================================================== reporting
@@ -406,9 +397,3 @@ def _plan_on_thread(inputs, params, rng):
     plan = take_decision(plan_next_waypoint, inputs, params, rng, clock=time.perf_counter)
     return plan, (time.thread_time() - cpu0) * 1000.0
 
-
-def _name(msg) -> str:
-    name = msg.name
-    if isinstance(name, bytes):
-        name = name.decode("ascii", "replace")
-    return name.rstrip("\x00")

@@ -76,6 +76,10 @@ class SwarmLink:
         self.link.send(self.link.mav.heartbeat_encode(mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_AUTOPILOT_INVALID,
                                                       0, 0, mav.MAV_STATE_ACTIVE))
 
+    def send_named_int(self, name: str, value: int, stamp_ms: int) -> None:
+        """NAMED_VALUE_INT to the peers (SWREADY, SWTURN), stamped ``stamp_ms``."""
+        self.link.send(self.link.mav.named_value_int_encode(stamp_ms, name.encode(), int(value)))
+
     def encode(self, message) -> list[bytes]:
         """Payloads for ``message`` (a PeerUpdate or FoundReport); [] if the codec refuses it."""
         if isinstance(message, tunnel.PeerUpdate):
