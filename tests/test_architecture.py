@@ -178,3 +178,93 @@ def test_sitl_stub_uses_the_world_for_detection_and_noise():
     assert "swarm_mission.world.detection" in names and "swarm_mission.world.SignalField" in names
     # the stub's sensor reads through the world's sensor model (SignalField.sample)
     assert "swarm_mission.world.sensing" in imported_names(PKG / "world" / "field.py")
+
+
+# ---------------------------------------------------------------- no import cycles
+# The graph: one node per module of swarm_mission/ and sitl_stub/; an edge for every import of
+# another of these modules anywhere in the file — at module level and inside functions alike (a
+# function-level import that closes a circle only hides it from the interpreter, not from a
+# reader). ``from pkg import name`` is an edge to ``pkg.name`` when that is a module, else to
+# ``pkg``; importing a submodule does not count as an import of its parent packages (Python runs
+# their __init__ first, but a package's own submodules importing each other is no circle).
+def _project_modules() -> dict[str, Path]:
+    return {module_name(p): p for root in (PKG, STUB) for p in sorted(root.rglob("*.py"))}
+
+
+def import_graph() -> dict[str, set[str]]:
+    modules = _project_modules()
+    graph: dict[str, set[str]] = {}
+    for name, path in modules.items():
+        edges = set()
+        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+            if isinstance(node, ast.Import):
+                edges.update(alias.name for alias in node.names if alias.name in modules)
+            elif isinstance(node, ast.ImportFrom):
+                module = _absolute(path, node)
+                for alias in node.names:
+                    target = f"{module}.{alias.name}"
+                    if target in modules:
+                        edges.add(target)
+                    elif module in modules:
+                        edges.add(module)
+        edges.discard(name)
+        graph[name] = edges
+    return graph
+
+
+def import_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan, iteratively)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    cycles = []
+    for root in sorted(graph):
+        if root in index:
+            continue
+        work = [(root, iter(sorted(graph[root])))]
+        index[root] = low[root] = len(index)
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            node, children = work[-1]
+            child = next(children, None)
+            if child is not None:
+                if child not in index:
+                    index[child] = low[child] = len(index)
+                    stack.append(child)
+                    on_stack.add(child)
+                    work.append((child, iter(sorted(graph[child]))))
+                elif child in on_stack:
+                    low[node] = min(low[node], index[child])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[node])
+            if low[node] == index[node]:
+                component = []
+                while True:
+                    member = stack.pop()
+                    on_stack.discard(member)
+                    component.append(member)
+                    if member == node:
+                        break
+                if len(component) > 1:
+                    cycles.append(sorted(component))
+    return cycles
+
+
+def test_the_cycle_finder_finds_cycles():
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}, "e": {"f"}, "f": {"e"}, "g": set()}
+    assert sorted(import_cycles(graph)) == [["a", "b", "c"], ["e", "f"]]
+
+
+def test_the_graph_sees_function_level_and_relative_imports():
+    graph = import_graph()
+    assert "swarm_mission.observe.rrd_merge" in graph["swarm_mission.observe.rerun_observer"]  # inside a method
+    assert "sitl_stub.radio" in graph["sitl_stub.server"]  # from .radio import Radio
+
+
+def test_no_import_cycles():
+    cycles = import_cycles(import_graph())
+    assert cycles == [], "import cycles: " + "; ".join(" <-> ".join(c) for c in cycles)

@@ -18,7 +18,6 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg as sla
 
-from swarm_mission.world import SignalField
 from swarm_mission.config import load_config
 from swarm_mission.planning.gp import PendingConditioned, se_kernel
 from swarm_mission.planning.optimize import disk_candidates, project_into_disk
@@ -26,8 +25,7 @@ from swarm_mission.planning.params import params_from_config
 from swarm_mission.planning.pending import ExactSigma, pending_samples
 from swarm_mission.planning.planner import decide
 from swarm_mission.types import PeerPlan
-
-from .planner_cli import DEFAULT_CONFIG
+from swarm_mission.world import SignalField
 
 
 def realistic_legs(params, field: SignalField, total: int, rng: np.random.Generator, robots: int = 5):
@@ -107,7 +105,7 @@ def replace_sigma(obj, sigma_field):
     return clone
 
 
-def run(samples: int, peers: int, decisions: int = 10, seed: int = 0, config_path: Path = DEFAULT_CONFIG,
+def run(samples: int, peers: int, decisions: int = 10, seed: int = 0, *, config_path: Path,
         mission_time: float = 200.0, gap: bool = True, variant: str | None = None, optimizer: str | None = None) -> dict:
     config = load_config(config_path)
     params = params_from_config(config, variant)

@@ -38,7 +38,7 @@ def main(args) -> int:
 
     results = []
     for optimizer in args.optimizer or OPTIMIZERS:
-        result = run(args.samples, args.peers, args.decisions, args.seed, args.config, gap=not args.no_gap,
+        result = run(args.samples, args.peers, args.decisions, args.seed, config_path=args.config, gap=not args.no_gap,
                      variant=args.variant, optimizer=optimizer)
         gap = ("gap not checked (--no-gap)" if result["optimality_gap_median"] is None else
                f"gap median {result['optimality_gap_median']} max {result['optimality_gap_max']}")

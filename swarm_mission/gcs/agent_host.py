@@ -88,7 +88,7 @@ def _observer(run_dir: Path, sysid: int, recording_id: str | None, config=None, 
     path = agent_rrd(run_dir, sysid)
     path.parent.mkdir(parents=True, exist_ok=True)
     # truth stays out: the orchestrator adds it when merging (agents never know it)
-    # live: the ground sends the swarm's blueprint to the viewer (observe.live.send_live_layout)
+    # live: the ground sends the swarm's blueprint to the viewer (observe.rerun_streams.send_live_layout)
     return RerunObserver(path, recording_id=recording_id, vehicles=[sysid], log_truth=False, log_wall_time=False,
                          config=config, background_models=True, live_url=live_url, blueprint=not live_url)
 

@@ -26,6 +26,7 @@ from pathlib import Path
 from swarm_mission.geo import arena_frame
 
 from .ardupilot_params import DefaultsError, DefaultsPlan, resolve_defaults
+from .parent_death import die_with_parent
 
 RELAY = "relay"
 AUTOPILOT_PREFIX = "ardupilot-"  # the binaries' process names: ardupilot-<sysid>
@@ -127,7 +128,7 @@ def start(mission, timeout_s: float = 30.0) -> str:
         parm.write_text(parm_text(config, plan))
         argv = binary_argv(config, str(path.resolve()), sysid, instance, home, mission.speedup, extra + [str(parm)])
         mission.procs.start(f"{AUTOPILOT_PREFIX}{sysid}", argv, env=mission._env(), cwd=str(cwd),
-                            preexec=_preexec(mission))
+                            preexec=die_with_parent)
     deadline = time.monotonic() + timeout_s
     for sysid, instance in zip(mission.sysids, instances):
         _wait_tcp(mission.procs.children[f"{AUTOPILOT_PREFIX}{sysid}"], serial0_port(instance), deadline)
@@ -142,7 +143,7 @@ def start(mission, timeout_s: float = 30.0) -> str:
     for o in mission.overrides:
         argv += ["--set", o]
     try:
-        child = mission.procs.start(RELAY, argv, env=mission._env(), preexec=_preexec(mission),
+        child = mission.procs.start(RELAY, argv, env=mission._env(), preexec=die_with_parent,
                                     pass_fds=reservation.fds())
     finally:
         reservation.release()  # the relay holds its own copies now
@@ -151,12 +152,6 @@ def start(mission, timeout_s: float = 30.0) -> str:
     mission.notes.append(f"ArduPilot SITL backend: {n} instances of {path.name} (I = {instances[0]}.."
                          f"{instances[-1]}), payload relay on {mission.base_port}; no lockstep")
     return RELAY
-
-
-def _preexec(mission):
-    from . import orchestrator
-
-    return orchestrator._die_with_parent
 
 
 def _wait_tcp(child, port: int, deadline: float) -> None:

@@ -20,7 +20,6 @@ SIGTERM should the orchestrator die without cleaning up (PR_SET_PDEATHSIG).
 
 from __future__ import annotations
 
-import ctypes
 import json
 import os
 import signal
@@ -36,6 +35,7 @@ from swarm_mission.geo import arena_frame
 from .ardupilot_backend import AUTOPILOT_PREFIX
 from .groundlink import Fleet, FleetWatcher, GroundLink
 from .journal_tail import JournalTail
+from .parent_death import die_with_parent
 from .ports import claim_ground, reserve_ports
 from .processes import ProcessSet
 from .run_summary import agent_dir, build_summary
@@ -74,18 +74,6 @@ class SimRequest:
 
 def default_run_dir() -> Path:
     return Path("runs") / datetime.now().strftime("%Y%m%d-%H%M%S")
-
-
-try:
-    _LIBC = ctypes.CDLL(None, use_errno=True)  # loaded here: the child between fork and exec only calls it
-except OSError:  # pragma: no cover - not Linux/glibc
-    _LIBC = None
-PR_SET_PDEATHSIG = 1
-
-
-def _die_with_parent() -> None:  # pragma: no cover - runs in the child between fork and exec
-    if _LIBC is not None and sys.platform.startswith("linux"):
-        _LIBC.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM))
 
 
 class Mission:
@@ -142,7 +130,7 @@ class Mission:
         return env
 
     def _spawn(self, name: str, argv: list[str], pass_fds=()):
-        return self.procs.start(name, argv, env=self._env(), preexec=_die_with_parent, pass_fds=pass_fds)
+        return self.procs.start(name, argv, env=self._env(), preexec=die_with_parent, pass_fds=pass_fds)
 
     def claim_ground(self) -> None:
         """This run's ground destination: the requested one, or the next one no other run holds."""
@@ -243,7 +231,7 @@ class Mission:
         if not self.req.live_url:
             return
         from swarm_mission.world import SignalField
-        from swarm_mission.observe.live import send_live_layout
+        from swarm_mission.observe.rerun_streams import send_live_layout
 
         try:
             send_live_layout(self.req.live_url, self.recording_id, self.sysids, self.config,

@@ -231,25 +231,7 @@ def open_live(application_id: str, recording_id: str, url: str, **kwargs) -> Liv
     return LiveStream(stream)
 
 
-def send_live_layout(url: str, recording_id: str, vehicles, config, truth=None) -> None:
-    """The swarm's blueprint (and, in simulation, the ground truth) to the viewer, under the mission's
-    recording id: the agents stream their own entities, the ground adds what only it knows. Never
-    blocks the caller longer than ``CLOSE_WAIT_S`` (a viewer that went away costs only this)."""
-    from . import rerun_layout as layout
-    from .rerun_observer import log_arena, log_frames, log_truth
-
-    live = open_live(layout.APPLICATION_ID, recording_id, url, send_properties=False)
-    stream = TeeStream(_Nowhere(), live)
-    arena = config.world.arena
-    log_frames(stream)
-    log_arena(stream, arena)
-    if truth is not None:
-        log_truth(stream, truth)
-    stream.send_blueprint(layout.mission_blueprint(list(vehicles), arena=arena))
-    stream.disconnect()
-
-
-class _Nowhere:
+class Nowhere:
     """A file stream that writes nothing (``TeeStream`` to the viewer alone)."""
 
     def __getattr__(self, name):

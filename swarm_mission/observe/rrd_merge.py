@@ -28,7 +28,7 @@ import rerun as rr
 from rerun.chunk import Chunk, LazyChunkStream
 
 from . import rerun_layout as layout
-from .rerun_observer import log_arena, log_events, log_frames, log_truth, open_recording
+from .rerun_streams import log_arena, log_events, log_frames, log_truth, open_recording
 from .rrd_files import read_rrd
 
 
