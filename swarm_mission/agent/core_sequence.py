@@ -98,6 +98,10 @@ class SequenceRules:
     ``sequence``). Emits through ``fx``; ``announce`` is the core's DECIDING rule, asked again
     whenever a hold begins or ends."""
 
+    READS = ("settings", "mission", "tracker", "peers")
+    WRITES = ("seq",)  # and its own counts (the summary's ``sequence``)
+    CALLS = ("fx", "announce")
+
     def __init__(self, settings: Settings, mission: MissionStatus, tracker, peers, seq: SequenceState,
                  fx: Effects, announce):
         self.settings, self.mission, self.tracker, self.peers = settings, mission, tracker, peers

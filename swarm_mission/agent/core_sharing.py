@@ -20,6 +20,10 @@ class SharingRules:
     ``peer_samples_implausible``. Tells ``sequence`` of peers' plans and complete batches; emits
     through ``fx``."""
 
+    READS = ("settings", "mission", "tracker")
+    WRITES = ("shared", "obs", "peers", "barrier", "summary")
+    CALLS = ("sequence", "fx")
+
     def __init__(self, settings: Settings, mission: MissionStatus, tracker, shared: SharingState, obs, peers,
                  barrier: BarrierState, summary, sequence, fx: Effects):
         self.settings, self.mission, self.tracker, self.shared = settings, mission, tracker, shared

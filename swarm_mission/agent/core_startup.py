@@ -17,10 +17,15 @@ from swarm_mission.agent.tracking import IN_AIR, LANDING, ON_GROUND, TAKEOFF
 class StartUpRules:
     """Connect, heartbeat, watchdog, arming, takeoff and start-barrier rules.
 
-    Reads ``settings``, ``mission``, ``resume`` (an ending under way), ``tracker`` (position,
-    altitudes, the clock; it feeds it the landed state). Writes ``autopilot``, ``arm_retry``,
+    Reads ``settings``, ``mission``, ``resume`` (an ending under way). Writes ``tracker`` (the
+    landed state; otherwise it reads position, altitudes, the clock), ``autopilot``, ``arm_retry``,
     ``climb``, ``barrier`` and ``summary.link_losses``. Sends through ``targets`` (the climb target
-    of a vehicle already airborne; a new mode, for V's GUIDED session) and ``fx``."""
+    of a vehicle already airborne; a new mode, for V's GUIDED session) and ``fx``. (``READS``,
+    ``WRITES``, ``CALLS``: the constructor's arguments, checked in tests/agent/test_core_parts.py.)"""
+
+    READS = ("settings", "mission", "resume")
+    WRITES = ("tracker", "autopilot", "arm_retry", "climb", "barrier", "summary")  # tracker: the landed state
+    CALLS = ("targets", "fx")
 
     def __init__(self, settings: Settings, mission: MissionStatus, resume: ResumeState, tracker,
                  autopilot: AutopilotState, arm_retry: ArmRetry, climb: ClimbState, barrier: BarrierState,

@@ -22,6 +22,10 @@ class TargetSender:
     Reads ``settings``, ``tracker`` (arena → WGS84). Writes ``aim``, ``speed_command`` and
     ``summary.targets_sent`` / ``geofence_adjusted``. Emits through ``fx``."""
 
+    READS = ("settings", "tracker")
+    WRITES = ("aim", "speed_command", "summary")
+    CALLS = ("fx",)
+
     def __init__(self, settings: Settings, tracker, aim: TargetState, speed_command: SpeedCommand, summary,
                  fx: Effects):
         self.settings, self.tracker, self.aim = settings, tracker, aim
@@ -68,10 +72,15 @@ class TargetSender:
 class TransitRules:
     """Arrival, re-sends, the mission clock, peer expiry, planner results and waypoints.
 
-    Reads ``settings``, ``mission``, ``tracker``, ``aim`` (the leg's fallback). Writes ``leg``,
+    Reads ``settings``, ``mission``, ``tracker``, ``aim`` (a new waypoint's fallback: the target
+    before it; ``targets`` writes it). Writes ``leg``,
     ``leg_speeds``, ``planning`` (the times), ``peers`` (expiry) and ``summary.waypoints`` /
     ``waypoint_resends`` / ``escapes``. Sends through ``targets``, broadcasts through ``sharing``
     (``broadcast_own``), tells ``sequence`` of arrivals, plans and the clock; emits through ``fx``."""
+
+    READS = ("settings", "mission", "tracker", "aim")
+    WRITES = ("leg", "leg_speeds", "planning", "peers", "summary")
+    CALLS = ("targets", "sharing", "sequence", "fx")
 
     def __init__(self, settings: Settings, mission: MissionStatus, tracker, leg: TransitState, aim: TargetState,
                  leg_speeds: LegSpeeds, planning, peers, summary, targets: TargetSender, sharing, sequence,
@@ -134,13 +143,12 @@ class TransitRules:
         m, leg = self.settings.mission, self.leg
         fenced = self.targets.fenced(waypoint[0], waypoint[1], altitude_m, fallback=self.aim.target)
         leg_start = self.tracker.position() or fenced.point
-        self.aim.target = (fenced.x, fenced.y, fenced.alt)
         now_ms = self.tracker.clock.now_ms or 0
         # a leg lasts at least one sensor period (mission.legs): the fast simulator's rule
         leg.progress = TargetProgress(fenced.point, now_ms, self.settings.acceptance_m,
                                       int(self.settings.agent.waypoint_resend_s * 1000),
                                       min_leg_ms=min_leg_ms(m.sensor_rate))
-        self.targets.send()
+        self.targets.send_to((fenced.x, fenced.y, fenced.alt))
         self.summary.waypoints += 1
         self.leg_speeds.start_leg(leg.decisions, math.dist(leg_start, fenced.point))
         t = self.tracker.mission_time()
