@@ -9,7 +9,7 @@ Two models (`sitl.gps_noise_model`, docs/sitl.md "Sensors"):
   horizontal position at all, and the EKF's GLOBAL_POSITION_INT follows its GPS smoothly. Each
   vehicle's own boot clock gives it its own phase.
 - ``"white"`` is a fresh N(0, σ²) draw per axis at every reporting instant (``rng``), σ =
-  `sitl.gps_noise_m`: the stub's model before issue 14 ("The stub imitates what the firmware
+  `sitl.gps_noise_m`: the stub's model before its firmware-like start-up and clocks ("The stub imitates what the firmware
   does"). It is not what a real EKF reports — its output does not jump σ between two 10 Hz
   messages — and is kept as a named option for tests of the agent's filter.
 """

@@ -1,6 +1,6 @@
 """ArduCopter's start-up as seen over MAVLink: pre-arm refusals until the EKF uses GPS (pure).
 
-Measured on ArduCopter 4.7.0-dev SITL (issue 14; docs/sitl.md "Firmware vs stub"), in autopilot
+Measured on ArduCopter 4.7.0-dev SITL (docs/sitl.md "Firmware vs stub"), in autopilot
 seconds after boot: "ArduPilot Ready" at ≈ 2.4 s (a mode set before it reverts to STABILIZE),
 GPS fix ≈ 10 s, "EKF3 IMU0 is using GPS" ≈ 41.6 s; until then ARM is answered MAV_RESULT_FAILED
 with, in this order, "Arm: System not initialised", "Arm: Accels inconsistent", "Arm: Gyros

@@ -49,7 +49,7 @@ def test_performance_tables_come_from_the_committed_results():
     from swarm_mission.bench.consistency_bench import markdown_rows
 
     text = (ROOT / "docs" / "performance.md").read_text()
-    results = sorted((ROOT / "docs" / "results").glob("consistency-*.json"))
+    results = sorted((ROOT / "docs" / "results").rglob("consistency-*.json"))  # history/ too
     assert results
     for path in results:
         for row in markdown_rows(json.loads(path.read_text())):
@@ -169,3 +169,48 @@ def test_world_suite_table_comes_from_the_committed_results(doc):
     assert f"`{record['command']}`" in text and record["commit"] in text
     suite = record["suite"]
     assert record["summary"] == summarize(record["missions"], suite["optimizers"], suite["robots"])
+
+
+# ---------------------------------------------------------------- docs name features, and their records
+RESULTS = ROOT / "docs" / "results"
+RESULTS_INDEX = RESULTS / "README.md"
+# An index line: "- `NAME` — what; command; commit; cited by", NAME relative to docs/results/.
+INDEX_LINE = re.compile(r"^- `([^`]+)`", re.M)
+
+
+def citing_texts() -> str:
+    """Every doc but the index (docs/**/*.md, README.md), the package's and the tests' sources."""
+    paths = [ROOT / "README.md", *(ROOT / "docs").rglob("*.md"), *(ROOT / "swarm_mission").rglob("*.py"),
+             *(ROOT / "tests").rglob("*.py")]
+    return "\n".join(p.read_text(errors="replace") for p in paths if p != RESULTS_INDEX and p != Path(__file__))
+
+
+def test_every_results_file_is_cited_or_indexed_and_every_index_line_names_a_file():
+    indexed = INDEX_LINE.findall(RESULTS_INDEX.read_text())
+    files = sorted(str(p.relative_to(RESULTS)) for p in RESULTS.rglob("*") if p.is_file() and p != RESULTS_INDEX)
+    text = citing_texts()
+    unaccounted = [f for f in files if f not in indexed and f not in text]
+    assert unaccounted == [], (f"results files no doc cites and docs/results/README.md does not name: {unaccounted}; "
+                               "add a line '- `NAME` — what; command; commit; cited by' there")
+    missing = [n for n in indexed if not (RESULTS / n).is_file()]
+    assert missing == [], f"docs/results/README.md names files that are not there: {missing}"
+
+
+ISSUE_NUMBER = re.compile(r"\bissues? ?#?\d+", re.I)
+
+
+def test_docs_and_docstrings_name_features_not_issue_numbers():
+    """A reader of the project has no issue tracker: docs, docstrings and comments say what the
+    feature is ("the firmware-like start-up"), not which issue asked for it ("issue 14")."""
+    paths = [ROOT / "README.md", *(ROOT / "docs").rglob("*"), *(ROOT / "swarm_mission").rglob("*.py"),
+             *(ROOT / "sitl_stub").rglob("*.py")]
+    hits = [f"{p.relative_to(ROOT)}:{i}: {line.strip()[:100]}"
+            for p in paths if p.is_file() and p.suffix in (".md", ".py", ".json", ".toml", ".txt", "")
+            for i, line in enumerate(p.read_text(errors="replace").splitlines(), 1) if ISSUE_NUMBER.search(line)]
+    assert hits == [], "\n".join(hits)
+
+
+def test_the_issue_number_pattern_catches_its_forms():
+    for text in ("issue 14's firmware rules", "(Issue 10)", "issues 6 and 14", "issue #3", "issue14"):
+        assert ISSUE_NUMBER.search(text), text
+    assert not ISSUE_NUMBER.search("before_issue14") and not ISSUE_NUMBER.search("the issue: 14 m")

@@ -1,6 +1,6 @@
 """When the agent may arm: the autopilot's start-up, read from what it says (pure).
 
-Real ArduCopter (4.7.0-dev SITL, issue 14) refuses ARM for ~40 s of autopilot time after boot
+Real ArduCopter (4.7.0-dev SITL, docs/sitl.md "Firmware vs stub") refuses ARM for ~40 s of autopilot time after boot
 (MAV_RESULT_FAILED, with STATUSTEXTs "Arm: ..." / "PreArm: ...", last "Need Position Estimate")
 until its EKF uses GPS; a mode set before "ArduPilot Ready" (HEARTBEAT system_status BOOT) reverts.
 A companion computer boots with the autopilot, so the agent must wait instead of failing:

@@ -1,7 +1,7 @@
 """The mission speed V on the vehicle: when to command it, and how fast legs were flown (pure).
 
 ArduCopter flies GUIDED position targets at WPNAV_SPEED (1000 cm/s by default) unless told
-otherwise; measured on 4.7.0-dev SITL (issue 14): MAV_CMD_DO_CHANGE_SPEED takes effect at once
+otherwise; measured on 4.7.0-dev SITL (docs/sitl.md "Firmware vs stub"): MAV_CMD_DO_CHANGE_SPEED takes effect at once
 while targets are flown and keeps for the following ones, but one sent after entering GUIDED and
 before the session's first target does not take, and any mode change back to GUIDED resets it.
 So the agent commands V right after the first position target of every GUIDED session

@@ -78,7 +78,7 @@ class AgentSummary:
     observer_errors: int = 0
     events: list = field(default_factory=list)
     wall_s: float = 0.0
-    # --- issue 14: the firmware's start-up, speed and clocks ---
+    # --- the firmware's start-up, speed and clocks ---
     arming: dict = field(default_factory=dict)  # refused ARMs while waiting for the EKF, their reasons
     leg_speed: dict = field(default_factory=dict)  # agent.speed.LegSpeeds.summary(): flown vmax per leg vs V
     # the mission start on a reference common to all vehicles: SYSTEM_TIME's unix time (None without it)
@@ -104,7 +104,7 @@ def add_link_counters(s: AgentSummary, link, swarm, journal) -> AgentSummary:
         s.commands = {"sent": st.sent, "accepted": st.accepted, "rejected": st.rejected,
                       "timed_out": st.timed_out, "retries": st.retries, "rejections": list(st.rejections)}
         s.autopilot_link = link.link.counters.as_dict()
-        # issue 14: the mission start on a clock common to all vehicles (SYSTEM_TIME's unix time)
+        # the mission start on a clock common to all vehicles (SYSTEM_TIME's unix time)
         offset, start = link.unix_offset_s, s.mission_start_ms
         s.clock = {"reference": "SYSTEM_TIME" if offset is not None else None, "unix_offset_s": offset,
                    "mission_start_ref_s": None if offset is None or start is None else start / 1000.0 + offset,

@@ -26,7 +26,7 @@ class AgentSection:
     kf_velocity_sigma_ms: float = 0.5  # σ of its velocity
     kf_gate_probability: float = 0.9999  # chi-square gate: innovations beyond this quantile are outliers
     kf_reset_after: int = 5  # consecutive rejected fixes before the filter re-initializes on the fix
-    # --- added by the agent shell (issue 5) ---
+    # --- the agent's link to its autopilot: connecting, telemetry, takeoff, waypoints, FOUND ---
     connect_timeout_s: float = 10.0  # wall s: no HEARTBEAT from the vehicle this long -> "unreachable", exit 2
     compid: int = 191  # the agent's own component id (MAV_COMP_ID_ONBOARD_COMPUTER)
     position_rate_hz: float = 10.0  # GLOBAL_POSITION_INT rate asked of the autopilot (Hz of its clock)
@@ -35,11 +35,11 @@ class AgentSection:
     found_repeats: int = 3  # FOUND is broadcast this many times (the radio may lose one)
     signal_name: str = "SIGNAL"  # NAMED_VALUE_FLOAT carrying the signal-sensor reading
     detector_name: str = "SRC_DET"  # NAMED_VALUE_INT: 1 when the source detector confirms the source
-    # --- added for full stack vs fast simulator (issue 6) ---
+    # --- the start barrier: the swarm leaves together, as the fast simulator's robots do ---
     start_barrier_s: float = 5.0  # autopilot s an agent at its layer waits for its peers (READY) before starting; 0: off
-    # --- added for lockstep (issue 10) ---
+    # --- lockstep: the agent announces its decisions (docs/sitl.md "Lockstep") ---
     announce_decisions: bool = True  # NAMED_VALUE_INT DECIDING 1/0 to the own autopilot around each decision
-    # --- added for firmware-like autopilots (issue 14) ---
+    # --- firmware-like autopilots: a refused ARM retried (docs/sitl.md "Firmware vs stub") ---
     arm_ready_timeout_s: float = 90.0  # autopilot s: a refused ARM is retried (back-off) this long before it fails
     # --- decisions due at one instant go in a sequence, as in the paper's simulation (agent/core_sequence.py) ---
     decide_in_sequence: bool = False  # wait for the peers whose next decision comes first (mission.schedule)

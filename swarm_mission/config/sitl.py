@@ -22,13 +22,13 @@ class SitlSection:
     speedup: float = 1.0
     gps_noise_m: float = 0.0  # horizontal GPS error, m: the wander's radius, or the white noise's σ
     gps_noise_model: str = "wander"  # "wander": ArduPilot SITL's SIM_GPS1_HNSE (a 12.6 s circle); "white": per-instant draws
-    max_speed: float = 10.0  # initial WPNAV_SPEED, m/s (ArduCopter's default 1000 cm/s; issue 14)
+    max_speed: float = 10.0  # initial WPNAV_SPEED, m/s (ArduCopter's default 1000 cm/s)
     max_accel: float = 2.5  # horizontal acceleration limit, m/s² (initial WPNAV_ACCEL)
     max_climb: float = 2.5  # climb/descent rate limit, m/s (initial WPNAV_SPEED_UP / _DN)
     home_spread_m: float = 3.0  # homes spread this far apart around the arena start
     signal_name: str = "SIGNAL"
     seed: int = 0
-    # --- added by sitl_stub (issue 4) ---
+    # --- the stub's swarm: vehicles, homes, sensors, physics, battery ---
     vehicles: int = 0  # vehicles per stub process; 0 = mission.robots
     homes: tuple[tuple[float, float], ...] | None = None  # explicit homes (arena x, y); else derived from world.start(s)
     signal_rate_hz: float = 0.0  # NAMED_VALUE_FLOAT/INT sensor rate (sim Hz); 0 = mission.sensor_rate
@@ -41,14 +41,14 @@ class SitlSection:
     land_speed_m_s: float = 0.5  # initial LAND_SPEED
     battery_capacity_mah: float = 5200.0
     hover_current_a: float = 12.0  # battery drain while flying (idle current on the ground is 1.5 A)
-    # --- lockstep (issue 10, docs/sitl.md "Lockstep") ---
+    # --- lockstep (docs/sitl.md "Lockstep") ---
     lockstep: bool = True  # the sim clock stands still while any agent announces it is deciding
     lockstep_timeout_s: float = 5.0  # wall s without a DECIDING refresh: the agent is gone, its hold ends
-    # --- firmware-like start-up and clocks (issue 14, docs/sitl.md "Firmware vs stub") ---
+    # --- firmware-like start-up and clocks (docs/sitl.md "Firmware vs stub") ---
     ekf_ready_s: float = 40.0  # autopilot s after boot until the EKF uses GPS and arming is allowed (real: ~41.6)
     boot_stagger_s: float = 0.8  # vehicle s booted (s-1)*this before the stub's t = 0: one boot clock each
     timesync_period_s: float = 10.0  # TIMESYNC requests on every link this often (autopilot s; 0: never)
-    # --- the ArduPilot SITL backend of ``swarm-mission sim`` (issue 14, docs/sitl.md "ArduPilot SITL backend") ---
+    # --- the ArduPilot SITL backend of ``swarm-mission sim`` (docs/sitl.md "ArduPilot SITL backend") ---
     autopilot: str = "stub"  # "stub": sitl-stub; "ardupilot": N instances of ardupilot_bin + payload relays
     ardupilot_bin: str = ""  # the ArduCopter SITL binary (e.g. build/sitl/bin/arducopter)
     ardupilot_model: str = "quad"  # its --model

@@ -7,7 +7,7 @@ and scoring it over the same 100×100 grid as the fast simulator (``sim.metrics.
 t_found and τ are mission time — the autopilot (sim) clock, from the first agent's mission start
 (the swarm's t = 0; each agent's own clock starts at its own takeoff) — never wall time.
 
-One mission clock across vehicles (issue 14): every autopilot has its own boot clock
+One mission clock across vehicles (the firmware's clocks): every autopilot has its own boot clock
 (``time_boot_ms``), so raw stamps of different vehicles do not compare. Each vehicle's stamps are
 mapped onto one reference (``clock_reference``): SYSTEM_TIME — the autopilot's unix time, which
 its agent pairs with its boot time (``clock.unix_offset_s``) — when every agent has it; else the

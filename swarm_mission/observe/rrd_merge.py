@@ -7,7 +7,7 @@ small per-agent chunks of one entity become fewer, larger ones) and re-sent into
 ``RecordingStream`` with the same application and recording id, together with the ground
 truth (simulation only) and a blueprint for all the vehicles found in the data.
 
-One mission clock (issue 14): each agent stamps its rows with its own mission time (seconds since
+One mission clock: each agent stamps its rows with its own mission time (seconds since
 its own mission start, on its own autopilot's boot clock). Given each vehicle's offset to the
 swarm's clock (summary.json's ``mission_start_sim_s`` per vehicle minus the swarm's, on its
 ``clock_reference``), the merge moves every temporal row of that vehicle's file by it on the

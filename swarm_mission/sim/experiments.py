@@ -56,7 +56,7 @@ class Row:
 # The variants named after the paper, each with Algorithm 1's line 8 read literally (planner.optimizer =
 # algorithm1, the paper's reading; the configs fly "robust").
 PAPER_ROWS = tuple(Row(v, v, ("planner.optimizer=algorithm1",)) for v in VARIANTS)
-# Beside them: the global optimizer, the GP noise floor at two more values, and L estimated (issue 11);
+# Beside them: the global optimizer, the GP noise floor at two more values, and L estimated (docs/algorithm.md);
 # the literal optimizer with its stall escape (docs/algorithm.md, "The optimizer").
 SENSITIVITY_ROWS = (
     Row("bayes-swarm/robust", "bayes-swarm", ("planner.optimizer=robust",),
