@@ -105,11 +105,15 @@ class Fleet:
     A vehicle exists once its autopilot's HEARTBEAT arrived; the agents' own heartbeats (compid
     191, autopilot INVALID) and other ground stations are not vehicles. ``frame`` (an
     ``ArenaFrame``) adds arena x/y to positions; ``detector_name``/``signal_name`` are the sensor
-    message names.
+    message names. ``tracks`` (off unless given a dict, as ``sim`` does): every position fix
+    heard, per vehicle, as (vehicle clock s, arena x, arena y) — the ground's own record of the
+    flights, landing included.
     """
 
-    def __init__(self, frame=None, signal_name: str = "SIGNAL", detector_name: str = "SRC_DET"):
+    def __init__(self, frame=None, signal_name: str = "SIGNAL", detector_name: str = "SRC_DET",
+                 tracks: dict | None = None):
         self.frame = frame
+        self.tracks = tracks
         self.signal_name = signal_name
         self.detector_name = detector_name
         self.vehicles: dict[int, VehicleView] = {}
@@ -172,6 +176,8 @@ class Fleet:
         if self.frame is not None:
             x, y, _ = self.frame.geo_to_arena(GeoPoint(view.lat, view.lon, view.alt_amsl))
             view.arena_xy = (x, y)
+            if self.tracks is not None and msg.time_boot_ms:
+                self.tracks.setdefault(view.sysid, []).append((msg.time_boot_ms / 1000.0, float(x), float(y)))
 
     def _sys_status(self, msg, now: float) -> None:
         view = self._view(msg)

@@ -39,6 +39,7 @@ from .parent_death import die_with_parent
 from .ports import claim_ground, reserve_ports
 from .processes import ProcessSet
 from .run_summary import agent_dir, build_summary
+from .stop_signals import StopSignals
 
 ROOT = Path(__file__).resolve().parents[2]
 # ``python -m swarm_mission.gcs.cli`` would run cli.py as __main__, a second copy of the module
@@ -91,10 +92,15 @@ class Mission:
         self.config_path = path
         self.run_dir = Path(request.out_dir) if request.out_dir else default_run_dir()
         self.sysids = list(range(1, self.vehicles + 1))
-        self.procs = ProcessSet(self.run_dir / "logs", self.run_dir / "pids.json")
+        # SIGINT/SIGTERM from the first spawn to the summary (stop_signals): never lost mid-spawn
+        self.stop = StopSignals()
+        self.procs = ProcessSet(self.run_dir / "logs", self.run_dir / "pids.json", spawning=self.stop.spawning)
         geo = self.config.geo
+        # tracks: every fix the ground hears, so mission.rrd holds the flights past the agents' last
+        # logged position (the return and the landing after a find or T_max)
         self.fleet = Fleet(arena_frame(geo.origin_lat, geo.origin_lon, geo.origin_alt),
-                           signal_name=self.config.sitl.signal_name, detector_name=self.config.sitl.detector_name)
+                           signal_name=self.config.sitl.signal_name, detector_name=self.config.sitl.detector_name,
+                           tracks={})
         self.tails = {s: JournalTail(self._journal_path(s), s) for s in self.sysids}
         self.exit_codes: dict[int, int | None] = {}
         self.crashed: dict[int, bool] = {}
@@ -188,6 +194,7 @@ class Mission:
 
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
+            self.stop.check()
             if child.returncode() is not None:
                 return False
             try:
@@ -253,6 +260,7 @@ class Mission:
         next_stats = 0.0
         try:
             while True:
+                self.stop.check()
                 watcher.run_for(0.2)
                 now = time.monotonic()
                 if now >= next_stats:
@@ -355,28 +363,31 @@ class Mission:
         started = time.monotonic()
         interrupted = False
         sim_start = None
-        previous = signal.signal(signal.SIGTERM, _raise_interrupt) if _main_thread() else None
+        self.stop.install()  # before the first child: Ctrl-C and SIGTERM stop a start-up as they stop a mission
         try:
-            self.claim_ground()
-            self.start_autopilots()
-            sim_start = self.sim_time
-            self._write_run_json()
-            self.start_agents()
-            self.watch(on_tick)
-            if self.procs.alive(self.agent_names()):  # a deadline: ask the agents to end (RTL) first
-                self.procs.stop(self.agent_names(), self.req.stop_grace_s)
-        except KeyboardInterrupt:
-            interrupted = True
-            self.ended_by = "interrupted"
+            try:
+                self.claim_ground()
+                self.start_autopilots()
+                sim_start = self.sim_time
+                self._write_run_json()
+                self.start_agents()
+                self.watch(on_tick)
+                if self.procs.alive(self.agent_names()):  # a deadline: ask the agents to end (RTL) first
+                    self.stop.closing()
+                    self.procs.stop(self.agent_names(), self.req.stop_grace_s)
+            except KeyboardInterrupt:
+                interrupted = True
+                self.ended_by = "interrupted"
+            finally:
+                self.stop.closing()  # a second signal does not cut the shutdown or the summary short
+                self._shutdown()
+                if self.ground is not None:
+                    self.ground.release()
+            self._check_agents()
+            wall_s = time.monotonic() - started
+            return self.write_summary(wall_s, interrupted, sim_start)
         finally:
-            self._shutdown()
-            if self.ground is not None:
-                self.ground.release()
-            if previous is not None:
-                signal.signal(signal.SIGTERM, previous)
-        self._check_agents()
-        wall_s = time.monotonic() - started
-        return self.write_summary(wall_s, interrupted, sim_start)
+            self.stop.restore()
 
     def _shutdown(self) -> None:
         """Agents first (they land their vehicles on SIGTERM), then the autopilots. A second Ctrl-C
@@ -421,7 +432,8 @@ class Mission:
         summary = build_summary(self.config, self.run_dir, self.sysids, self.exit_codes, self.crashed, ground, extra)
         # the recording after the summary: it carries the swarm's figures and each agent's clock offset
         rrd, summary["rrd_note"] = merge_agent_recordings(self.run_dir, self.sysids, self.config,
-                                                          events=self._lockstep_events(), summary=summary)
+                                                          events=self._lockstep_events(), summary=summary,
+                                                          positions=self._ground_tracks(summary))
         summary["rrd"] = str(rrd) if rrd else None
         (self.run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
         return summary
@@ -441,6 +453,15 @@ class Mission:
                 "late_sim_s_max": ls.get("late_sim_s_max"), "releases": ls.get("events", []),
                 "holding_at_end": ls.get("holding", []),
                 "mission_start_sim_s": ls.get("mission_start")}
+
+    def _ground_tracks(self, summary: dict) -> dict[int, list[tuple[float, float, float]]]:
+        """{vehicle: [(swarm mission time, x, y)]}: the fixes the ground heard, for the vehicles
+        whose boot clock the stub's sim clock relates to the swarm's (its boot offset known)."""
+        start = summary.get("mission_start_sim_s")
+        if start is None:
+            return {}
+        return {s: [(boot - self.boot_offsets[s] - start, x, y) for boot, x, y in track]
+                for s, track in (self.fleet.tracks or {}).items() if s in self.boot_offsets}
 
     def _lockstep_events(self) -> list[tuple[float, str, int]]:
         """(mission time, text, vehicle) for the recording: each hold released for a dead or silent agent."""
@@ -522,10 +543,6 @@ def preflight_phase(heard: bool, view) -> str:
     if view.alt_rel is not None and view.alt_rel >= TAKING_OFF_ALT_M:
         return "preflight: armed, taking off"
     return "preflight: armed"
-
-
-def _raise_interrupt(signum, frame):
-    raise KeyboardInterrupt
 
 
 def _main_thread() -> bool:

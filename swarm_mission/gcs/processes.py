@@ -10,6 +10,7 @@ none is left.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -47,22 +48,26 @@ class Child:
 class ProcessSet:
     """Starts, watches and stops the children of one run; ``pids_path`` records them as they start."""
 
-    def __init__(self, log_dir: Path, pids_path: Path):
+    def __init__(self, log_dir: Path, pids_path: Path, spawning=None):
         self.log_dir = Path(log_dir)
         self.pids_path = Path(pids_path)
         self.children: dict[str, Child] = {}
+        # a context manager around each start (stop_signals.StopSignals.spawning): a stop signal
+        # waits until the child is started and recorded, so the shutdown reaps it too
+        self._spawning = spawning or contextlib.nullcontext
 
     def start(self, name: str, argv: list[str], env: dict | None = None, cwd: str | None = None,
               preexec=None, pass_fds=()) -> Child:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         log_path = self.log_dir / f"{name}.log"
-        with open(log_path, "ab") as log:
-            proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                                    start_new_session=True, env=env, cwd=cwd, preexec_fn=preexec,
-                                    pass_fds=tuple(pass_fds))
-        child = Child(name, list(argv), proc, log_path, time.monotonic())
-        self.children[name] = child
-        self._record()
+        with self._spawning():
+            with open(log_path, "ab") as log:
+                proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
+                                        start_new_session=True, env=env, cwd=cwd, preexec_fn=preexec,
+                                        pass_fds=tuple(pass_fds))
+            child = Child(name, list(argv), proc, log_path, time.monotonic())
+            self.children[name] = child
+            self._record()
         return child
 
     def _record(self) -> None:

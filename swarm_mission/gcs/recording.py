@@ -38,10 +38,12 @@ def agent_command_options() -> set[str]:
     return set()
 
 
-def merge_agent_recordings(run_dir: Path, sysids, config=None, events=(), summary: dict | None = None
-                           ) -> tuple[Path | None, str]:
+def merge_agent_recordings(run_dir: Path, sysids, config=None, events=(), summary: dict | None = None,
+                           positions=None) -> tuple[Path | None, str]:
     """Merge whatever agent recordings exist into ``run_dir/mission.rrd``: (path or None, a note).
     ``events``: (mission time, text, vehicle) the ground station adds to the event log.
+    ``positions``: {vehicle: [(mission time, x, y)]} the ground heard: each vehicle's positions
+    go on past the last one its agent logged (the return and the landing).
     ``summary``: summary.json's content: the swarm's figures, its clock reference and each agent's
     mission start on it (the offsets the merge adds to each agent's rows)."""
     paths = [p for p in (agent_rrd(run_dir, s) for s in sysids) if p.exists() and p.stat().st_size > 0]
@@ -60,7 +62,7 @@ def merge_agent_recordings(run_dir: Path, sysids, config=None, events=(), summar
     try:
         merged = merge_recordings(paths, out, truth=truth, events=events, clock_offsets=clock_offsets(summary),
                                   clock_reference=(summary or {}).get("clock_reference"), result=summary,
-                                  skip_unreadable=True)
+                                  skip_unreadable=True, positions=positions)
     except (ValueError, OSError) as exc:
         return None, f"merging {len(paths)} recordings failed: {exc}"
     missing = len(list(sysids)) - len(paths)

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
+import numpy as np
 import pyarrow as pa
 import rerun as rr
 from rerun.chunk import Chunk, LazyChunkStream
@@ -53,7 +54,8 @@ def recording_identity(path: str | Path) -> tuple[str, str]:
 def merge_recordings(paths: Iterable[str | Path], out_path: str | Path, *, truth: Any = None,
                      blueprint: bool = True, compact: bool = True, events=(),
                      clock_offsets: Mapping[int, float] | None = None, clock_reference: str | None = None,
-                     result: dict | None = None, skip_unreadable: bool = False) -> MergedRecording:
+                     result: dict | None = None, skip_unreadable: bool = False,
+                     positions: Mapping[int, Any] | None = None) -> MergedRecording:
     """Merge ``paths`` (files of one recording id) into ``out_path``.
 
     ``truth``: the ground-truth field (a ``swarm_mission.world.SignalField``; simulation only) to add
@@ -71,6 +73,10 @@ def merge_recordings(paths: Iterable[str | Path], out_path: str | Path, *, truth
     clock per file). A damaged input (cut off, not closed) is merged as far as it reads; the
     result's ``lost`` says what of it could not be read. ``skip_unreadable``: an input with nothing
     readable is left out (and named in ``lost``) instead of raising, unless all are.
+    ``positions``: {vehicle: [(mission time, x, y), ...]} seen from outside the agents (the
+    ground's fixes, on the swarm's clock): added to ``world/vehicles/<v>/position`` after the
+    last position the vehicle's own data holds, so the recording follows it home after its agent
+    stopped logging (a find, T_max); none are added for a vehicle the data does not hold.
     """
     paths = [Path(p) for p in paths]
     out_path = Path(out_path)
@@ -128,6 +134,8 @@ def merge_recordings(paths: Iterable[str | Path], out_path: str | Path, *, truth
             out.send_property(layout.RESULT_PROPERTY, rr.AnyValues(**flat))
         if events:
             log_events(out, events)
+        if positions:
+            log_positions_after(out, positions, last_position_times(chunks, vehicles))
         if blueprint:
             out.send_blueprint(layout.mission_blueprint(vehicles, arena=arena))
     finally:
@@ -136,6 +144,32 @@ def merge_recordings(paths: Iterable[str | Path], out_path: str | Path, *, truth
     lost.update({str(c.path): c.lost for c in contents if c.lost})
     return MergedRecording(out_path, application_id, recording_id, vehicles, len(chunks), len(paths), shifted,
                            lost or None)
+
+
+def last_position_times(chunks, vehicles) -> dict[int, float]:
+    """{vehicle: the latest mission time of its logged positions} (the vehicles that logged one)."""
+    last: dict[int, float] = {}
+    by_path = {"/" + layout.position(v).strip("/"): v for v in vehicles}  # a chunk's path has the leading /
+    for chunk in chunks:
+        vehicle = by_path.get(chunk.entity_path)
+        if vehicle is None or chunk.is_static or layout.MISSION_TIME not in chunk.timeline_names:
+            continue
+        t = chunk.to_record_batch().column(layout.MISSION_TIME).cast(pa.int64()).to_numpy(zero_copy_only=False)
+        if len(t):
+            last[vehicle] = max(last.get(vehicle, float("-inf")), float(t.max()) / 1e9)
+    return last
+
+
+def log_positions_after(stream: rr.RecordingStream, positions: Mapping[int, Any], after: Mapping[int, float]) -> None:
+    """Each vehicle's ``positions`` (mission time, x, y) later than ``after[vehicle]``, as columns."""
+    for vehicle, rows in positions.items():
+        if vehicle not in after:
+            continue
+        data = np.array([r for r in rows if r[0] > after[vehicle]], float).reshape(-1, 3)
+        if not len(data):
+            continue
+        stream.send_columns(layout.position(vehicle), [rr.TimeColumn(layout.MISSION_TIME, duration=data[:, 0])],
+                            rr.Points2D.columns(positions=data[:, 1:3]))
 
 
 def file_vehicle(path: Path, chunks) -> int | None:

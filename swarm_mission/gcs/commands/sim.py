@@ -31,6 +31,9 @@ def register(subparsers) -> None:
                         help="override a config key for the stub and every agent (repeatable)")
     parser.add_argument("--in-process", action="store_true",
                         help="run the agents as tasks of one process (big swarms) instead of one process each")
+    parser.add_argument("--force", action="store_true",
+                        help="start a swarm past this host's limit of agent processes per core anyway "
+                             "(docs/cli.md, 'How big a swarm this host can start')")
     parser.add_argument("--base-port", type=int, metavar="P",
                         help=f"the stub's first port (default: {config_default('sitl.base_port')}; "
                              "another range is reserved if it is busy)")
@@ -76,8 +79,10 @@ def run(args: argparse.Namespace) -> int:
     request = SimRequest(config_path=Path(args.config), overrides=overrides, vehicles=args.vehicles,
                          speedup=args.speedup, out_dir=Path(args.out) if args.out else None,
                          in_process=args.in_process, base_port=args.base_port, ground_url=args.ground,
-                         wall_timeout_s=args.timeout, live_url=live_viewer_url(args.rerun))
+                         wall_timeout_s=args.timeout)
     mission = Mission(request)
+    _check_host(mission, args.force)
+    request.live_url = live_viewer_url(args.rerun)  # a viewer is spawned only for a run that starts
     if mission.config.sitl.autopilot == "ardupilot":
         check_ardupilot_binary(mission.config.sitl.ardupilot_bin,
                                "--ardupilot-bin" if args.ardupilot_bin is not None else "sitl.ardupilot_bin")
@@ -108,6 +113,20 @@ def run(args: argparse.Namespace) -> int:
     from swarm_mission.gcs.sim_report import exit_status
 
     return exit_status(summary)  # docs/cli.md: 1 for a failure, an agent crashed, unsuccessful or unreported
+
+
+def _check_host(mission, force: bool) -> None:
+    """A swarm larger than this host can start: one line before anything starts, refused past the limit unless forced."""
+    from swarm_mission.gcs.errors import UserError
+    from swarm_mission.gcs.host_capacity import capacity_check
+
+    verdict = capacity_check(mission.vehicles, mission.req.in_process, mission.speedup)
+    if verdict is None:
+        return
+    level, line = verdict
+    if level == "refuse" and not force:
+        raise UserError(line)
+    print(f"sim: {line}", file=sys.stderr, flush=True)
 
 
 def check_ardupilot_binary(binary: str, option: str) -> None:
