@@ -46,6 +46,31 @@ def fleet_table(fleet: Fleet, title: str, arena: bool = False, now: float | None
     return table
 
 
+def fleet_lines(fleet: Fleet, elapsed_s: float, arena: bool = False, now: float | None = None) -> list[str]:
+    """``monitor`` without a terminal: one plain line per vehicle, every value in full (no table to
+    squeeze), stamped with the seconds since the monitor started; one line when none is heard yet."""
+    now = time.monotonic() if now is None else now
+    stamp = f"[{elapsed_s:7.1f} s]"
+    if not fleet.vehicles:
+        return [f"{stamp} no vehicle heard yet"]
+    lines = []
+    for v in fleet.sorted():
+        parts = [f"vehicle {v.sysid}:", v.mode, "ARMED" if v.armed else "disarmed",
+                 f"lat {_num(v.lat, '.7f')}", f"lon {_num(v.lon, '.7f')}", f"alt {_num(v.alt_rel, '.2f')} m"]
+        if arena:
+            xy = v.arena_xy or (None, None)
+            parts += [f"x {_num(xy[0], '.2f')} m", f"y {_num(xy[1], '.2f')} m"]
+        battery = "-" if v.battery_pct is None else f"{v.battery_pct}%" + (
+            f" {v.voltage:.1f} V" if v.voltage is not None else "")
+        age = v.heartbeat_age(now)
+        parts += [f"battery {battery}", f"heartbeat {'-' if age is None else f'{age:.1f} s'} ago",
+                  f"mission {v.mission_state or '-'}"]
+        if v.last_text:
+            parts.append(f"last message {v.last_text!r}")
+        lines.append(f"{stamp} " + " ".join(parts[:1] + [", ".join(parts[1:])]))
+    return lines
+
+
 def mission_table(rows: list[dict], title: str, caption: str = "") -> Table:
     """The ``sim`` display: one row per vehicle of a running mission (see orchestrator.vehicle_rows)."""
     table = Table(title=title, title_justify="left", caption=caption, caption_justify="left")

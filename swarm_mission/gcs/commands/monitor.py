@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import signal
 import sys
 import time
 
@@ -26,6 +28,9 @@ def register(subparsers) -> None:
     parser.add_argument("--once", action="store_true", help="listen for --wait seconds, print the table once, exit")
     parser.add_argument("--wait", type=float, default=3.0, metavar="S", help="listening window of --once (default 3 s)")
     parser.add_argument("--duration", type=float, metavar="S", help="stop the live table after S seconds")
+    parser.add_argument("--every", type=float, default=1.0, metavar="S",
+                        help="when stdout is not a terminal: print the vehicles as plain lines every S seconds "
+                             "(default 1)")
     parser.add_argument("--json", action="store_true", help="with --once: print the vehicles as JSON instead")
     parser.add_argument("--rate", type=float, default=2.0, metavar="HZ",
                         help="position/battery stream rate to request (vehicle clock Hz, default 2)")
@@ -78,9 +83,60 @@ def run(args: argparse.Namespace) -> int:
                     fleet_table(fleet, title, arena=frame is not None))
             return 0
         end = None if args.duration is None else time.monotonic() + args.duration
-        with Live(fleet_table(fleet, title, arena=frame is not None), refresh_per_second=4) as live:
-            while end is None or time.monotonic() < end:
-                watcher.run_for(0.25 if end is None else min(0.25, max(0.0, end - time.monotonic())))
-                live.update(fleet_table(fleet, title, arena=frame is not None))
+        with _terminated_raises():
+            try:
+                if not sys.stdout.isatty():  # a file or a pipe: plain lines, flushed, nothing squeezed
+                    return _plain_lines(watcher, fleet, end, args.every, arena=frame is not None)
+                with Live(fleet_table(fleet, title, arena=frame is not None), refresh_per_second=4) as live:
+                    while end is None or time.monotonic() < end:
+                        watcher.run_for(0.25 if end is None else min(0.25, max(0.0, end - time.monotonic())))
+                        live.update(fleet_table(fleet, title, arena=frame is not None))
+            except _Terminated:
+                return EXIT_TERMINATED
     return 0
+
+
+EXIT_TERMINATED = 143  # 128 + SIGTERM, as a process that signal ends; after a clean stop (output flushed, link closed)
+
+
+class _Terminated(Exception):
+    pass
+
+
+@contextlib.contextmanager
+def _terminated_raises():
+    """SIGTERM ends the monitor as its normal stop does (the link closed, what was printed flushed)."""
+    def handler(signum, frame):
+        raise _Terminated
+
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread: the caller keeps its own handling
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _plain_lines(watcher, fleet, end: float | None, every: float, arena: bool) -> int:
+    """Every ``every`` seconds (and once more at ``end``) one line per vehicle, flushed at once."""
+    from swarm_mission.gcs.display import fleet_lines
+
+    every = max(0.1, every)
+    started = time.monotonic()
+    due = started + every
+    while True:
+        now = time.monotonic()
+        stop = end is not None and now >= end
+        if now >= due or stop:
+            for line in fleet_lines(fleet, now - started, arena=arena, now=now):
+                print(line)
+            sys.stdout.flush()
+            due = max(due + every, now + every / 2)
+        if stop:
+            return 0
+        limit = due if end is None else min(due, end)
+        watcher.run_for(min(0.25, max(0.0, limit - time.monotonic())))
 
