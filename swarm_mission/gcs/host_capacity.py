@@ -44,6 +44,6 @@ def capacity_check(vehicles: int, in_process: bool, speedup: float, cores: int |
     if per_core > LIMIT_PER_CORE:
         return "refuse", (f"--vehicles {vehicles}: {vehicles} agent processes on {cores} cores is past the limit "
                           f"of {LIMIT_PER_CORE} per core ({LIMIT_PER_CORE * cores} here): they would take minutes "
-                          f"to start and fly far behind the clock; {works} work; --force starts it anyway")
+                          f"to start and the clock would run far below the speedup; {works} work; --force starts it anyway")
     return "warn", (f"warning: {vehicles} agent processes on {cores} cores (more than {WARN_PER_CORE} per core): "
-                    f"the start is slow and the mission falls behind the clock; {works} keep up")
+                    f"a slow start, and the clock will run well below the speedup; {works} keep up")
