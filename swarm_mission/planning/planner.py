@@ -129,11 +129,15 @@ def model_argmax(gp: GaussianProcess, arena, best_observed: np.ndarray, grid: in
     return np.asarray(best_x, dtype=float)
 
 
-def least_known_point(gp: GaussianProcess, peer_plans, params: PlannerParams, grid: int = 25
+def least_known_point(gp: GaussianProcess, peer_plans, params: PlannerParams, grid: int = 25, near=None
                       ) -> tuple[np.ndarray, float]:
-    """The node of a ``grid`` × ``grid`` lattice over the arena where σ — conditioned on every peer's
-    pending samples, as Σ is (Eq. knowledgeGain) — is largest: the least known place the swarm is
-    not already flying to."""
+    """A little-known place the swarm is not already flying to, and the arena's largest σ.
+
+    σ is conditioned on every peer's pending samples, as Σ is (Eq. knowledgeGain), on a ``grid`` ×
+    ``grid`` lattice over the arena. Without ``near`` the node where σ is largest; with it the node
+    nearest ``near`` among those at least FAR_EXPLORATION of the largest σ (the nearest frontier:
+    the largest σ always sits in a corner, and crossing the arena to it leaves everything unknown on
+    the way for later)."""
     (x0, x1), (y0, y1) = params.arena
     gx, gy = np.meshgrid(np.linspace(x0, x1, grid), np.linspace(y0, y1, grid))
     nodes = np.column_stack([gx.ravel(), gy.ravel()])
@@ -141,8 +145,12 @@ def least_known_point(gp: GaussianProcess, peer_plans, params: PlannerParams, gr
     everywhere, _, _ = conditioned_model(gp, peer_plans, nodes.mean(0), diagonal, params.speed, params.sensor_rate,
                                          params.pending_merge)
     std = everywhere.std(nodes)
-    best = int(np.argmax(std))
-    return nodes[best], float(std[best])
+    largest = float(std.max())
+    if near is None:
+        return nodes[int(np.argmax(std))], largest
+    unknown = np.flatnonzero(std >= FAR_EXPLORATION * largest)
+    nearest = unknown[int(np.argmin(np.linalg.norm(nodes[unknown] - np.asarray(near, float), axis=1)))]
+    return nodes[nearest], largest
 
 
 # González et al. 2016 (batch BO by local penalization): if the estimate is ~0 (a flat model) use 10.
@@ -223,6 +231,18 @@ FAR_EXPLORATION = 0.5  # Σ in reach below this fraction of the arena's largest 
 PREDICTED_GAIN = 0.05  # of the samples' range: μ(x̄*) above the best sample by more is a prediction worth flying to
 
 
+def model_predicts_better(gp: GaussianProcess, x_star, y: np.ndarray, best_observed, params: PlannerParams) -> bool:
+    """In a trap: is x̄* worth a leg? The model predicts it PREDICTED_GAIN of the samples' range above
+    the best sample, or above it at all and at least a leg's reach away from it (another peak the
+    swarm has seen the flank of, not the top of the one it stands on: a leg there either finds the
+    source or a better sample, which ends the trap)."""
+    point = np.asarray(x_star, float).reshape(1, 2)
+    gain = float(gp.predict(point)[0]) - float(y.max())
+    if gain > PREDICTED_GAIN * float(y.max() - y.min()):
+        return True
+    return gain > 0 and math.dist(tuple(point[0]), tuple(np.asarray(best_observed, float))) >= params.reach
+
+
 def stalled(waypoint, position, params: PlannerParams) -> bool:
     """The literal solve's stall: a waypoint closer to the robot than one sample spacing (V / sensor
     rate), a leg that gathers at most one new sample (docs/algorithm.md, "The optimizer")."""
@@ -259,10 +279,12 @@ def _robust_search(objective: "Acquisition", position, x_star, best_observed, pa
                    ) -> tuple[Maximum, str, bool, SearchMemory]:
     """The robust optimizer (planning/robust.py): line 8's solve unless the decision is in a trap.
     In a trap: a full leg toward x̄* if the model predicts it better than every sample
-    (``predicts_better()``, asked only in a trap); else the explorative decision — Eq. mainObjectiveFunc with α = 0
+    (``predicts_better()``, asked only in a trap); else, while a far exploration's goal is not
+    reached, a full leg toward it; else the explorative decision — Eq. mainObjectiveFunc with α = 0
     (Bayes-Swarm-Explorative), maximized by the global search — unless what is in reach is known
-    (its leg a stall, or its Σ below FAR_EXPLORATION of the arena's largest σ), then a full leg
-    toward ``least_known()``. Returns (maximum, search, explored, the memory after it)."""
+    (its leg a stall, or its Σ below FAR_EXPLORATION of the arena's largest σ), then full legs
+    toward ``least_known()`` (the nearest well-unknown place) as the new goal. Returns (maximum,
+    search, explored, the memory after it)."""
     if not memory.exploring:
         literal = _line8_solve(objective, position, best_observed, params)
         waypoint = (float(literal.point[0]), float(literal.point[1]))
@@ -275,20 +297,30 @@ def _robust_search(objective: "Acquisition", position, x_star, best_observed, pa
                                    params.arena)[0]
         exploit = objective.with_alpha(1.0)
         value = float(exploit(toward.reshape(1, 2))[0])
-        return _Explored(toward, value, 1, False, exploit), "explore", True, memory.trapped()
+        return _Explored(toward, value, 1, False, exploit), "explore", True, memory.trapped(memory.goal)
     explorative = objective.with_alpha(0.0)
+    here = np.asarray(position, float)
+    if memory.goal is not None and math.dist(memory.goal, position) >= params.sample_spacing:
+        # a far exploration keeps its goal until it gets there: re-choosing at every decision turned a
+        # swarm back and forth between the arena's corners as each leg lowered σ near the one chosen
+        point = project_into_disk(np.asarray(memory.goal, float), here, params.reach, params.arena)[0]
+        value = float(explorative(point.reshape(1, 2))[0])
+        arrives = math.dist(memory.goal, position) <= params.reach  # this leg ends there: the goal is done
+        return (_Explored(point, value, 1, False, explorative), "explore", True,
+                memory.trapped(None if arrives else memory.goal))
     found = _global_search(explorative, position, x_star, best_observed, params, rng)
-    point = found.point
+    point, goal = found.point, None
     far, far_sigma = least_known()
     near_sigma = float(explorative.terms(point.reshape(1, 2))[1][0])
     if (math.dist((float(point[0]), float(point[1])), position) < params.sample_spacing
             or near_sigma < FAR_EXPLORATION * far_sigma):
-        # what is in reach is known (Σ small beside the arena's least known point, or ≈ 0 and the search
-        # returns the robot's own spot): a full leg toward the least known point instead
-        point = project_into_disk(far, np.asarray(position, float), params.reach, params.arena)[0]
+        # what is in reach is known (Σ small beside the arena's largest σ, or ≈ 0 and the search returns
+        # the robot's own spot): full legs toward the nearest well-unknown place instead, until there
+        point = project_into_disk(far, here, params.reach, params.arena)[0]
+        goal = (float(far[0]), float(far[1]))
     value = float(explorative(point.reshape(1, 2))[0])
     explored = _Explored(point, value, found.evaluations + 1, found.clipped, explorative)
-    return explored, "explore", True, memory.trapped()
+    return explored, "explore", True, memory.trapped(goal)
 
 
 @dataclass
@@ -386,9 +418,8 @@ def decide(position, X, y, peer_plans, params: PlannerParams, mission_time: floa
     elif robust:
         best, search, escaped, memory = _robust_search(
             objective, position, x_star, best_observed, params, rng, memory,
-            lambda: least_known_point(gp, peers, params),
-            predicts_better=lambda: float(gp.predict(np.asarray(x_star, float).reshape(1, 2))[0])
-            > float(yd.max()) + PREDICTED_GAIN * float(yd.max() - yd.min()))
+            lambda: least_known_point(gp, peers, params, near=position),
+            predicts_better=lambda: model_predicts_better(gp, x_star, yd, best_observed, params))
         memory = memory.remember(position)
     else:
         best, search = _line8_solve(objective, position, best_observed, params), "algorithm1"

@@ -43,6 +43,7 @@ class SearchMemory:
     best_value: float = -math.inf  # the best sample value known at the last decision
     exploring: bool = False  # in a trap since the best sample last improved
     recent: tuple[Point, ...] = ()  # the robot's last decision positions, oldest first
+    goal: Point | None = None  # where a far exploration is flying (planner.least_known_point), until reached
 
     def after(self, y: np.ndarray) -> "SearchMemory":
         """The memory as this decision sees it, with the samples ``y`` now known: a better best
@@ -52,16 +53,18 @@ class SearchMemory:
             return self
         best = float(y.max())
         if best > self.best_value + IMPROVEMENT * float(best - y.min()):
-            return SearchMemory(best, False, self.recent)
+            return SearchMemory(best, False, self.recent)  # out of the trap: no goal either
         return self
 
-    def trapped(self) -> "SearchMemory":
-        return SearchMemory(self.best_value, True, self.recent)
+    def trapped(self, goal: Point | None = None) -> "SearchMemory":
+        """In a trap, flying to ``goal`` (a far exploration's target) or to none."""
+        point = None if goal is None else (float(goal[0]), float(goal[1]))
+        return SearchMemory(self.best_value, True, self.recent, point)
 
     def remember(self, position: Point) -> "SearchMemory":
         """After the decision: ``position`` joins the recent decision positions."""
         point = (float(position[0]), float(position[1]))
-        return SearchMemory(self.best_value, self.exploring, (*self.recent, point)[-RECENT:])
+        return SearchMemory(self.best_value, self.exploring, (*self.recent, point)[-RECENT:], self.goal)
 
 
 def leaves_no_trap(waypoint: Point, position: Point, memory: SearchMemory, spacing: float) -> bool:

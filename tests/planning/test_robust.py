@@ -125,3 +125,69 @@ def test_the_least_known_point_is_far_from_the_data_and_from_the_peers_pending_l
     peer = PeerPlan(2, (1.9, alone[1]), tuple(alone))  # a peer flies there already
     shared, _ = least_known_point(gp, [peer], params)
     assert math.dist(shared, alone) > 0.3
+
+
+def test_a_far_exploration_keeps_its_goal_until_the_leg_that_reaches_it():
+    """A robot flying to the arena's least known point does not re-choose it at every decision (that
+    turned a 3-robot swarm back and forth between corners in a random drone world until T_max)."""
+    X, y, plans, pos = scene(3)
+    params = robust(case1_params())
+    far_goal = (2.3, 0.1)  # a corner farther than one leg
+    assert math.dist(far_goal, pos) > params.reach
+    memory = SearchMemory().after(y).trapped(far_goal)
+    plan = decide(pos, X, y, plans, params, 30.0, np.random.default_rng(0), decision_index=2, memory=memory).plan
+    heading = np.subtract(plan.waypoint, pos) / math.dist(plan.waypoint, pos)
+    assert np.allclose(heading, np.subtract(far_goal, pos) / math.dist(far_goal, pos), atol=1e-6)
+    assert math.dist(plan.waypoint, pos) == pytest.approx(params.reach, rel=1e-6)
+    assert plan.memory.exploring and plan.memory.goal == far_goal
+    near_goal = tuple(np.add(pos, [0.2, 0.0]))  # within reach: this leg ends on it, and the goal is done
+    plan = decide(pos, X, y, plans, params, 30.0, np.random.default_rng(0), decision_index=2,
+                  memory=SearchMemory().after(y).trapped(near_goal)).plan
+    assert math.dist(plan.waypoint, near_goal) < 1e-9 and plan.memory.goal is None and plan.memory.exploring
+
+
+def test_a_better_sample_ends_the_goal_with_the_trap():
+    memory = SearchMemory().after(np.array([0.1, 0.5])).trapped((1.0, 2.0))
+    assert memory.after(np.array([0.1, 0.5, 0.4])).goal == (1.0, 2.0)
+    assert memory.after(np.array([0.1, 0.5, 0.6])).goal is None
+    assert memory.remember((0.0, 0.0)).goal == (1.0, 2.0)
+
+
+def test_the_model_is_worth_a_leg_where_another_peak_beats_the_best_sample():
+    """In a trap, x̄* is flown to when the model predicts it 5 % of the samples' range above the best
+    sample, or above it at all a leg or more away from it (the flank of another peak)."""
+    from types import SimpleNamespace
+
+    from swarm_mission.planning.planner import model_predicts_better
+
+    params = case1_params()
+    y = np.array([0.0, 1.0])
+    best = np.array([0.5, 0.5])
+
+    def model(mu):
+        return SimpleNamespace(predict=lambda p: np.full(len(p), mu))
+
+    far = best + [params.reach, 0.0]
+    near = best + [0.5 * params.reach, 0.0]
+    assert model_predicts_better(model(1.06), near, y, best, params)  # 6 % of the range above: anywhere
+    assert not model_predicts_better(model(1.01), near, y, best, params)  # a little above, on the same peak
+    assert model_predicts_better(model(1.01), far, y, best, params)  # a little above, a leg away
+    assert not model_predicts_better(model(0.99), far, y, best, params)  # below the best sample
+
+
+def test_the_nearest_frontier_is_the_well_unknown_node_closest_to_the_robot():
+    from swarm_mission.planning.planner import FAR_EXPLORATION, fit_model, least_known_point
+
+    params = case1_params()
+    g = np.linspace(0.0, 1.2, 13)
+    X = np.array([(a, b) for a in g for b in np.linspace(0.0, 2.4, 25)])  # the west half, densely
+    y = np.exp(-((X - [0.6, 1.2]) ** 2).sum(1))
+    gp = fit_model(X, y, params)
+    corner, largest = least_known_point(gp, [], params)
+    robot = (1.1, 0.3)
+    frontier, same_largest = least_known_point(gp, [], params, near=robot)
+    assert same_largest == largest
+    assert math.dist(frontier, robot) < math.dist(corner, robot)
+    assert frontier[0] > 1.2  # beyond the sampled half
+    _, std = gp.predict(np.array([frontier]), return_std=True)
+    assert std[0] >= FAR_EXPLORATION * largest * 0.999  # well unknown (the lattice's σ, with no pending legs)
