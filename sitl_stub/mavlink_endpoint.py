@@ -20,8 +20,9 @@ import socket
 
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
+from swarm_mission.protocol.framing import drop_partial_frame
 from swarm_mission.protocol.signing import (ACCEPTING, SignatureVerifier, advance_timestamp, configure_codec,
-                                            counters_dict, frame_is_signed)
+                                            frame_is_signed, start_signing, verifier_summary)
 
 
 class _Sink:
@@ -79,15 +80,10 @@ class FrameParser:
     def parse(self, data: bytes) -> list:
         """Decode every complete, valid frame in ``data`` (one datagram); count and skip the rest."""
         out = self._decode(data)
-        p = self.mav
-        left = p.buf_len()
+        left = drop_partial_frame(self.mav)
         if left:
             self.bad_bytes += left
             self.bad_frames += 1
-        p.buf = bytearray()
-        p.buf_index = 0
-        p.expected_length = mav.HEADER_LEN_V1 + 2
-        p.have_prefix_error = False
         self.frames += len(out)
         return out
 
@@ -188,8 +184,7 @@ class Channel:
 
     def enable_signing(self, key: bytes, link_id: int, accept_unsigned: bool, timestamp: int) -> None:
         """Sign this channel's frames (as ``link_id``) and verify what arrives on it."""
-        self.enc.enable_signing(key, link_id, timestamp)
-        self.verifier = SignatureVerifier(key, accept_unsigned=accept_unsigned)
+        self.verifier = start_signing(self.enc.mav, key, link_id, timestamp, accept_unsigned)
 
     def admit(self, msg, now_stamp: int) -> bool:
         """May ``msg`` be acted on? Always without signing; else its raw frame must verify."""
@@ -201,7 +196,7 @@ class Channel:
         return self.verifier.check(frame, now_stamp) in ACCEPTING
 
     def signing_summary(self) -> dict | None:
-        return None if self.verifier is None else counters_dict(self.verifier.counters)
+        return verifier_summary(self.verifier)
 
     def set_interval(self, msgid: int, interval_s: float | None, now: float) -> None:
         """interval None or <= 0: stop; else send every ``interval_s`` sim seconds from now."""

@@ -43,8 +43,9 @@ mav = mavutil.mavlink
 
 from swarm_mission.agent import handoff  # noqa: E402
 from swarm_mission.agent.arming import autopilot_ready, position_estimate_ready  # noqa: E402
+from swarm_mission.protocol.framing import drop_partial_frame  # noqa: E402
 from swarm_mission.protocol.signing import (ACCEPTING, AUTOPILOT_LINK_ID, SignatureVerifier,  # noqa: E402
-                                            advance_timestamp, configure_codec, counters_dict, signing_timestamp)
+                                            advance_timestamp, signing_timestamp, start_signing, verifier_summary)
 
 log = logging.getLogger("swarm_mission.agent.link")
 
@@ -135,12 +136,11 @@ class MavlinkConnection:
 
     def enable_signing(self, key: bytes, link_id: int, accept_unsigned: bool = False) -> None:
         """Sign outgoing frames with ``key`` as ``link_id``; verify every inbound frame before dispatch."""
-        configure_codec(self.mav, key, link_id, signing_timestamp(self.clock()))
-        self.verifier = SignatureVerifier(key, accept_unsigned=accept_unsigned)
+        self.verifier = start_signing(self.mav, key, link_id, signing_timestamp(self.clock()), accept_unsigned)
 
     def signing_summary(self) -> dict | None:
         """The verifier's counters (accepted, unsigned, bad_signature, replay, ...), None when unsigned."""
-        return None if self.verifier is None else counters_dict(self.verifier.counters)
+        return verifier_summary(self.verifier)
 
     def on(self, msg_type: str, handler: Handler) -> None:
         """Register ``handler`` for messages of ``msg_type`` (e.g. "HEARTBEAT"; "*" for all)."""
@@ -228,18 +228,12 @@ class MavlinkConnection:
 
     def parse_datagram(self, data: bytes) -> list:
         """The messages of one datagram (BAD_DATA included), parsed alone."""
-        # One datagram holds whole frames: parse it alone, so junk in one (a stray 0xFD that
-        # starts a "frame" of garbage) can never swallow the real frames of the next.
-        p = self.mav
+        # One datagram holds whole frames: parse it alone (protocol/framing.py says why).
         try:
-            msgs = p.parse_buffer(data) or []
+            msgs = self.mav.parse_buffer(data) or []
         finally:
-            if p.buf_len():
+            if drop_partial_frame(self.mav):
                 self.counters.bad_data += 1
-            p.buf = bytearray()
-            p.buf_index = 0
-            p.expected_length = mav.HEADER_LEN_V1 + 2
-            p.have_prefix_error = False
         return msgs
 
     def dispatch(self, msg) -> None:

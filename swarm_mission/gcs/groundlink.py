@@ -248,10 +248,9 @@ class GroundLink:
         self.mav = self.conn.mav
         self.verifier = None
         if key is not None:
-            from swarm_mission.protocol.signing import SignatureVerifier, configure_codec, signing_timestamp
+            from swarm_mission.protocol.signing import signing_timestamp, start_signing
 
-            configure_codec(self.mav, key, GCS_LINK_ID, signing_timestamp(time.time()))
-            self.verifier = SignatureVerifier(key, accept_unsigned=accept_unsigned)
+            self.verifier = start_signing(self.mav, key, GCS_LINK_ID, signing_timestamp(time.time()), accept_unsigned)
 
     def _now(self) -> int:
         from swarm_mission.protocol.signing import advance_timestamp, signing_timestamp

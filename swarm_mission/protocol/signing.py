@@ -190,6 +190,14 @@ def configure_codec(mav, key: bytes, link_id: int, timestamp: int) -> None:
     mav.signing.stream_timestamps = _Forgetful()
 
 
+def start_signing(mav, key: bytes, link_id: int, timestamp: int, accept_unsigned: bool = False) -> SignatureVerifier:
+    """A link's signing, both ways: ``mav`` signs what it sends as ``link_id`` (``configure_codec``)
+    and the returned verifier, with the same key, judges what arrives. The agent's links, the
+    ground station's and sitl_stub's channels all start signing here."""
+    configure_codec(mav, key, link_id, timestamp)
+    return SignatureVerifier(key, accept_unsigned=accept_unsigned)
+
+
 def advance_timestamp(mav, timestamp: int) -> None:
     """Before a send: our time stamp follows the clock (pymavlink only adds 1 per frame), never
     going back. Without this a long-running sender falls behind real time, and a receiver that
@@ -201,3 +209,8 @@ def advance_timestamp(mav, timestamp: int) -> None:
 def counters_dict(counters: SigningCounters) -> dict:
     """The counters as the summaries report them (plus ``rejected``, their sum of drops)."""
     return {**vars(counters), "rejected": counters.rejected}
+
+
+def verifier_summary(verifier: SignatureVerifier | None) -> dict | None:
+    """A link's signing counters for its summary (``counters_dict``); None when it does not sign."""
+    return None if verifier is None else counters_dict(verifier.counters)

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import asyncio
-import random
-import socket
 from pathlib import Path
 
 from threadpoolctl import threadpool_limits
@@ -13,25 +11,6 @@ from swarm_mission.config import load_config
 
 ROOT = Path(__file__).resolve().parents[2]
 CASE1 = ROOT / "configs" / "case1.toml"
-
-
-def free_port_range(count: int) -> int:
-    """A base port b (multiple of 10, in 20000..60000) with b-2 .. b+count-1 all free right now."""
-    for _ in range(50):
-        base = random.randrange(20000, 60000, 10)
-        socks = []
-        try:
-            for port in range(base - 2, base + count):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", port))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError("no free port range")
 
 
 def case1(robots: int = 3, *overrides: str):

@@ -14,7 +14,8 @@ import pytest
 
 from swarm_mission.agent.journal import journal_path, replay
 
-from agent_shell_helpers import CASE1, ROOT, case1, free_port_range
+from agent_shell_helpers import CASE1, ROOT, case1
+from udp_helpers import free_port_range
 
 pytestmark = [pytest.mark.integration]
 

@@ -11,25 +11,18 @@ import socket
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
+from sitl_stub.mavlink_endpoint import Encoder
 from swarm_mission.agent.link import AutopilotLink, CommandRejected, CommandTimeout, ConnectError
 from swarm_mission.agent.shell import MissionAgent
 
-from agent_shell_helpers import case1, free_port_range, open_link, run_in_loop, specs_for
+from agent_shell_helpers import case1, open_link, run_in_loop, specs_for
+from udp_helpers import free_port_range
 
 pytestmark = [pytest.mark.integration]
 
 
-class _Sink:
-    data = b""
-
-    def write(self, buf):
-        self.data = bytes(buf)
-
-
 def frame(msg, sysid, compid=1) -> bytes:
-    sink = _Sink()
-    mav.MAVLink(sink, srcSystem=sysid, srcComponent=compid).send(msg)
-    return sink.data
+    return Encoder(sysid, compid).pack(msg)
 
 
 HEARTBEAT = mav.MAVLink_heartbeat_message(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_ARDUPILOTMEGA,

@@ -12,6 +12,7 @@ import socket
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
+from sitl_stub.mavlink_endpoint import Encoder
 from swarm_mission.agent.runner import run_agents
 from swarm_mission.observe.base import RecordingObserver
 from swarm_mission.protocol import tunnel
@@ -22,18 +23,8 @@ from agent_shell_helpers import assert_search_ended, case1, run_in_loop, specs_f
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 
-class _Sink:
-    def __init__(self):
-        self.data = b""
-
-    def write(self, buf):
-        self.data = bytes(buf)
-
-
 def frame(msg, sysid: int, compid: int = 191) -> bytes:
-    sink = _Sink()
-    mav.MAVLink(sink, srcSystem=sysid, srcComponent=compid).send(msg)
-    return sink.data
+    return Encoder(sysid, compid).pack(msg)
 
 
 async def liar_and_garbage(stub, config, stop: asyncio.Event) -> dict:

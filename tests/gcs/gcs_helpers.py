@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import random
-import socket
 import time
 from pathlib import Path
 
@@ -11,16 +9,11 @@ import pytest
 from pymavlink import mavutil
 
 from swarm_mission.config import load_config
+from udp_helpers import start_stub
 
 ROOT = Path(__file__).resolve().parents[2]
 CASE1 = ROOT / "configs" / "case1.toml"
 M = mavutil.mavlink
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def wait_for(pred, timeout, step=0.02):
@@ -35,23 +28,14 @@ def wait_for(pred, timeout, step=0.02):
 @pytest.fixture
 def make_stub():
     """make_stub(vehicles, speedup, overrides, ground_port) -> a started in-process Stub, stopped after."""
-    from sitl_stub.server import Stub
-
     stubs = []
 
     def factory(vehicles=3, speedup=1.0, overrides=(), ground_port=None, config=CASE1):
         # these tests' scripted pilots arm at once: no firmware-like EKF start-up (sitl.ekf_ready_s)
         cfg = load_config(config, ["sitl.ekf_ready_s=0", *overrides])
-        ground = f"127.0.0.1:{ground_port}" if ground_port else ""
-        for _ in range(20):
-            base = random.randrange(20000, 60000, 10)
-            try:
-                stub = Stub(cfg, vehicles=vehicles, speedup=speedup, base_port=base, ground_url=ground).start()
-            except OSError:
-                continue
-            stubs.append(stub)
-            return stub
-        raise RuntimeError("no free port range")
+        stub = start_stub(cfg, vehicles, speedup, ground_port, tries=20)
+        stubs.append(stub)
+        return stub
 
     yield factory
     for stub in stubs:

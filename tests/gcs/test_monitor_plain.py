@@ -11,7 +11,8 @@ import time
 
 import pytest
 
-from gcs_helpers import ROOT, free_udp_port, wait_for
+from gcs_helpers import ROOT, wait_for
+from udp_helpers import free_udp_port
 from swarm_mission.gcs.orchestrator import CLI
 
 pytestmark = [pytest.mark.integration]

@@ -8,7 +8,8 @@ import pytest
 
 from swarm_mission.gcs.cli import main
 
-from gcs_helpers import M, free_udp_port, wait_for
+from gcs_helpers import wait_for
+from udp_helpers import free_udp_port
 
 pytestmark = [pytest.mark.integration]
 

@@ -6,7 +6,8 @@ import socket
 import sys
 import time
 
-from gcs_helpers import free_udp_port, wait_for
+from gcs_helpers import wait_for
+from udp_helpers import free_udp_port
 from swarm_mission.gcs.ports import choose_base_port, stub_ports, udp_ports_free
 from swarm_mission.gcs.processes import ProcessSet, pid_alive
 

@@ -6,7 +6,7 @@ import pytest
 
 from swarm_mission.gcs.cli import main
 
-from gcs_helpers import free_udp_port
+from udp_helpers import free_udp_port
 
 pytestmark = [pytest.mark.integration]
 SIGNED = ['security.passphrase="ground test key"', "security.sign_autopilot_link=true"]

@@ -15,6 +15,7 @@ import pytest
 
 from swarm_mission.observe.live import DEFAULT_VIEWER_URL, LiveViewError, parse_live
 from swarm_mission.observe.rrd_reader import Recording, mission_report
+from udp_helpers import free_tcp_port
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -36,17 +37,11 @@ def test_bad_live_values_are_refused(spec):
         parse_live(spec)
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_fastsim_streams_to_a_local_grpc_sink_and_still_writes_the_same_file(tmp_path, fastsim_recording):
     import rerun as rr
 
     sink = rr.RecordingStream("swarm-mission-test-sink")
-    url = sink.serve_grpc(grpc_port=free_port())  # a viewer's proxy, without the viewer
+    url = sink.serve_grpc(grpc_port=free_tcp_port())  # a viewer's proxy, without the viewer
     rrd = tmp_path / "live.rrd"
     try:
         proc = subprocess.run([sys.executable, "-m", "swarm_mission.gcs.cli", "fastsim", "configs/case1.toml",
@@ -78,7 +73,7 @@ def test_what_the_viewer_receives_is_the_mission(tmp_path, fastsim_recording):
     exe = shutil.which("rerun", path=str(Path(sys.executable).parent)) or shutil.which("rerun")
     if exe is None:
         pytest.skip("rerun-sdk's rerun executable is not installed")
-    port, received = free_port(), tmp_path / "received.rrd"
+    port, received = free_tcp_port(), tmp_path / "received.rrd"
     viewer = subprocess.Popen([exe, "--port", str(port), "--bind", "127.0.0.1", "--save", str(received)],
                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                               env={**os.environ, "RERUN_TELEMETRY_ENABLED": "false"})
@@ -112,7 +107,7 @@ from swarm_mission.observe import live as live_view  # noqa: E402
 
 
 def dead_url() -> str:
-    return f"rerun+http://127.0.0.1:{free_port()}/proxy"  # nothing listens there
+    return f"rerun+http://127.0.0.1:{free_tcp_port()}/proxy"  # nothing listens there
 
 
 def test_spawn_without_a_display_says_so_and_starts_nothing():

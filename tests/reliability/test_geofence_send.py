@@ -23,7 +23,8 @@ from swarm_mission.agent.tracking import IN_AIR
 from swarm_mission.geo import GeoPoint, to_e7
 from swarm_mission.protocol.signing import SignatureVerifier, Verdict, signing_timestamp
 
-from security_helpers import free_udp_socket, offline_agent, signed_case1
+from security_helpers import offline_agent, signed_case1
+from udp_helpers import free_udp_socket
 
 # Anything at all, or near the arena (so that some targets need no clamping and edges are hit).
 ANY_FLOAT = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=64), st.floats(-1.0, 4.0),

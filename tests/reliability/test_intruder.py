@@ -366,7 +366,8 @@ def test_signing_stamps_follow_the_wall_clock_so_late_and_restarted_peers_agree(
     from swarm_mission.agent.link import MavlinkConnection
     from swarm_mission.protocol.signing import SignatureVerifier, Verdict, signing_timestamp
 
-    from security_helpers import PASSPHRASE, free_udp_socket
+    from security_helpers import PASSPHRASE
+    from udp_helpers import free_udp_socket
 
     key = key_from_passphrase(PASSPHRASE)
     clock = [1_800_000_000.0]

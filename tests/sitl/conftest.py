@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import random
-import socket
 import time
 from pathlib import Path
 
@@ -11,15 +9,10 @@ import pytest
 from pymavlink import mavutil
 
 from swarm_mission.config import load_config
+from udp_helpers import free_udp_port, start_stub
 
 ROOT = Path(__file__).resolve().parents[2]
 CASE1 = ROOT / "configs" / "case1.toml"
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture
@@ -31,26 +24,15 @@ def udp_port():
 @pytest.fixture
 def make_stub():
     """make_stub(vehicles=2, speedup=1, overrides=[...], ground_port=None) -> a started Stub (stopped after)."""
-    from sitl_stub.server import Stub
-
     stubs = []
 
     def factory(vehicles=2, speedup=1.0, overrides=(), ground_port=None, config=CASE1, **kw):
         # the firmware-like EKF start-up (sitl.ekf_ready_s, ~40 s) is skipped unless a test asks for it:
         # these tests arm at once (tests/sitl/test_startup.py tests the start-up itself)
         cfg = load_config(config, ["sitl.ekf_ready_s=0", *overrides])
-        ground = f"127.0.0.1:{ground_port}" if ground_port else ""
-        last = None
-        for _ in range(20):
-            base = random.randrange(20000, 60000, 10)
-            try:
-                stub = Stub(cfg, vehicles=vehicles, speedup=speedup, base_port=base, ground_url=ground, **kw).start()
-            except OSError as exc:  # a port in the range is taken: try another range
-                last = exc
-                continue
-            stubs.append(stub)
-            return stub
-        raise RuntimeError(f"no free port range: {last}")
+        stub = start_stub(cfg, vehicles, speedup, ground_port, tries=20, **kw)
+        stubs.append(stub)
+        return stub
 
     yield factory
     for stub in stubs:
