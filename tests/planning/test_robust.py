@@ -111,15 +111,21 @@ def test_first_decision_starts_the_memory_and_other_optimizers_have_none():
     assert plan.memory is None
 
 
+def west_half_model(params):
+    """A model of Case 1's arena sampled densely over its west half only."""
+    from swarm_mission.planning.planner import fit_model
+
+    g = np.linspace(0.0, 1.2, 13)
+    X = np.array([(a, b) for a in g for b in np.linspace(0.0, 2.4, 25)])
+    return fit_model(X, np.exp(-((X - [0.6, 1.2]) ** 2).sum(1)), params)
+
+
 def test_the_least_known_point_is_far_from_the_data_and_from_the_peers_pending_legs():
-    from swarm_mission.planning.planner import fit_model, least_known_point
+    from swarm_mission.planning.planner import least_known_point
     from swarm_mission.types import PeerPlan
 
     params = case1_params()
-    g = np.linspace(0.0, 1.2, 13)
-    X = np.array([(a, b) for a in g for b in np.linspace(0.0, 2.4, 25)])  # the west half, densely
-    y = np.exp(-((X - [0.6, 1.2]) ** 2).sum(1))
-    gp = fit_model(X, y, params)
+    gp = west_half_model(params)
     alone, sigma = least_known_point(gp, [], params)
     assert alone[0] > 1.8 and sigma > 0.05  # in the unsampled east, far from known
     peer = PeerPlan(2, (1.9, alone[1]), tuple(alone))  # a peer flies there already
@@ -176,13 +182,10 @@ def test_the_model_is_worth_a_leg_where_another_peak_beats_the_best_sample():
 
 
 def test_the_nearest_frontier_is_the_well_unknown_node_closest_to_the_robot():
-    from swarm_mission.planning.planner import FAR_EXPLORATION, fit_model, least_known_point
+    from swarm_mission.planning.planner import FAR_EXPLORATION, least_known_point
 
     params = case1_params()
-    g = np.linspace(0.0, 1.2, 13)
-    X = np.array([(a, b) for a in g for b in np.linspace(0.0, 2.4, 25)])  # the west half, densely
-    y = np.exp(-((X - [0.6, 1.2]) ** 2).sum(1))
-    gp = fit_model(X, y, params)
+    gp = west_half_model(params)
     corner, largest = least_known_point(gp, [], params)
     robot = (1.1, 0.3)
     frontier, same_largest = least_known_point(gp, [], params, near=robot)
