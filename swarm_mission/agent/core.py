@@ -197,6 +197,17 @@ class AgentCore:
         phase, now_ms = self.state.phase, self.tracker.clock.now_ms  # everything on the autopilot clock
         self.startup.at_fix(phase, now_ms, e.wall_s)  # the takeoff, the start barrier
         self.transit.at_fix(phase, now_ms)  # arrival, re-send, T_max's clock, peer expiry, the sequence
+        self._observe_position()
+
+    def _observe_position(self) -> None:
+        """Once the search is over (or not flying it: an ending under way, the return, the landing,
+        a link-loss hold), where the vehicle is at this fix (``on_position``): while it searches its
+        samples carry its positions, and after the find or T_max the recording follows it home."""
+        if self.finished or not self.tracker.started or self.recording or self.state.phase in sm.TERMINAL:
+            return
+        position = self.tracker.position()
+        if position is not None:
+            self.fx.observe("on_position", self.sysid, self.tracker.mission_time(), position)
 
     def _on_swarm_named_int(self, e: SwarmNamedInt) -> None:
         if e.name == TURN_NAME:

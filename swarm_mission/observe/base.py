@@ -6,7 +6,7 @@ method has a no-op default in ``NullObserver``, so an observer implements only w
 
 Optional hooks, called only on observers that define them (``getattr``): ``on_model(robot, t, X, y,
 hyper)`` after a model-based plan (the data and GP hyperparameters the robot planned with; the
-Rerun observer draws the GP from them), and ``on_state`` in the agents.
+Rerun observer draws the GP from them), and ``on_state`` and ``on_position`` in the agents.
 """
 
 from __future__ import annotations
@@ -50,6 +50,11 @@ class MissionObserver(Protocol):
     def on_event(self, robot: int, t: float, text: str) -> None:
         """Something worth a line in the event log: a command rejected, a failsafe, a peer expired, ..."""
 
+    def on_position(self, robot: int, t: float, position: Any) -> None:
+        """A mission agent's vehicle is at ``position`` (x, y) at mission time ``t``: every position
+        fix once its search is over (the return, the landing; while it searches its samples carry
+        its positions)."""
+
 
 class NullObserver:
     """Observes nothing; subclass it and override the events you care about."""
@@ -79,6 +84,9 @@ class NullObserver:
         pass
 
     def on_event(self, robot: int, t: float, text: str) -> None:
+        pass
+
+    def on_position(self, robot: int, t: float, position: Any) -> None:
         pass
 
 
@@ -111,6 +119,9 @@ class RecordingObserver(NullObserver):
 
     def on_event(self, robot, t, text):
         self.events.append(("event", (robot, t, text)))
+
+    def on_position(self, robot, t, position):
+        self.events.append(("position", (robot, t, position)))
 
     def of(self, name: str) -> list[tuple]:
         return [args for kind, args in self.events if kind == name]

@@ -43,5 +43,8 @@ class FanOutObserver(NullObserver):
     def on_event(self, robot, t, text, **kwargs):
         self._forward("on_event", robot, t, text, **kwargs)
 
+    def on_position(self, robot, t, position):
+        self._forward("on_position", robot, t, position)
+
     def on_mission_end(self, result):
         self._forward("on_mission_end", result)

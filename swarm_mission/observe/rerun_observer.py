@@ -94,6 +94,7 @@ class RerunObserver(NullObserver):
         self._worker = ThreadPoolExecutor(1, thread_name_prefix="rerun-gp") if background_models else None
         self._jobs: list = []
         self._samples: dict[int, list[tuple]] = {}  # vehicle -> buffered (t, step, x, y, value)
+        self._fixes: dict[int, list[tuple]] = {}  # vehicle -> buffered (t, step, x, y): on_position
         self._styled: set[int] = set()  # vehicles whose static look is logged
         self._named: set[str] = set()  # scalar entities whose legend is logged
         self._image_frames: set[int] = set()  # vehicles whose GP image transforms are logged
@@ -181,23 +182,35 @@ class RerunObserver(NullObserver):
             strips=[np.asarray(points, float).reshape(-1, 2)]))
 
     def flush_observations(self, vehicle: int | None = None) -> None:
-        """Send buffered samples as columns (one chunk per flush instead of three log calls per sample)."""
-        for v in [vehicle] if vehicle is not None else list(self._samples):
-            rows = self._samples.pop(v, None)
-            if not rows:
-                continue
-            self.style(v)
-            data = np.array(rows, float)  # t, step, x, y, value
-            indexes = [rr.TimeColumn(layout.MISSION_TIME, duration=data[:, 0]),
-                       rr.TimeColumn(layout.STEP, sequence=data[:, 1].astype(np.int64))]
-            points, values = data[:, 2:4], data[:, 4]
-            send = self.stream.send_columns
-            send(layout.observations(v), indexes, [
-                *rr.Points2D.columns(positions=points, colors=value_colors(values, *self.value_range)),
-                *rr.AnyValues.columns(value=values)])
-            send(layout.position(v), indexes, rr.Points2D.columns(positions=points))  # where it was at each sample
-            self.scalar_style(v, "signal")
-            send(layout.scalar(v, "signal"), indexes, rr.Scalars.columns(scalars=values))
+        """Send buffered samples, then buffered positions (``on_position``), as columns (one chunk
+        per flush instead of three log calls per sample)."""
+        for v in [vehicle] if vehicle is not None else sorted({*self._samples, *self._fixes}):
+            self._flush_samples(v)
+            rows = self._fixes.pop(v, None)
+            if rows:
+                self.style(v)
+                data = np.array(rows, float)  # t, step, x, y
+                self.stream.send_columns(layout.position(v), [
+                    rr.TimeColumn(layout.MISSION_TIME, duration=data[:, 0]),
+                    rr.TimeColumn(layout.STEP, sequence=data[:, 1].astype(np.int64))],
+                    rr.Points2D.columns(positions=data[:, 2:4]))
+
+    def _flush_samples(self, v: int) -> None:
+        rows = self._samples.pop(v, None)
+        if not rows:
+            return
+        self.style(v)
+        data = np.array(rows, float)  # t, step, x, y, value
+        indexes = [rr.TimeColumn(layout.MISSION_TIME, duration=data[:, 0]),
+                   rr.TimeColumn(layout.STEP, sequence=data[:, 1].astype(np.int64))]
+        points, values = data[:, 2:4], data[:, 4]
+        send = self.stream.send_columns
+        send(layout.observations(v), indexes, [
+            *rr.Points2D.columns(positions=points, colors=value_colors(values, *self.value_range)),
+            *rr.AnyValues.columns(value=values)])
+        send(layout.position(v), indexes, rr.Points2D.columns(positions=points))  # where it was at each sample
+        self.scalar_style(v, "signal")
+        send(layout.scalar(v, "signal"), indexes, rr.Scalars.columns(scalars=values))
 
     # --- the observer protocol ----------------------------------------------------------------
 
@@ -242,6 +255,17 @@ class RerunObserver(NullObserver):
         buffer.append((float(obs.t), self.steps.get(sampler, 0), float(obs.x), float(obs.y), float(obs.value)))
         if len(buffer) >= self.sample_batch:
             self.flush_observations(sampler)
+
+    def on_position(self, robot: int, t: float, position: Any) -> None:
+        """An agent's vehicle where a fix puts it after its search (the return, the landing): buffered
+        behind its samples and sent with them, as columns, on ``world/vehicles/<v>/position``."""
+        if not self.wants(robot):
+            return
+        self._last_t = max(self._last_t, float(t))
+        buffer = self._fixes.setdefault(int(robot), [])
+        buffer.append((float(t), self.steps.get(int(robot), 0), float(position[0]), float(position[1])))
+        if len(buffer) >= self.sample_batch:
+            self.flush_observations(int(robot))
 
     def on_plan(self, robot: int, t: float, position: Any, plan: Any, leg: Any) -> None:
         if not self.wants(robot):

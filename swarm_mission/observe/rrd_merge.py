@@ -75,8 +75,10 @@ def merge_recordings(paths: Iterable[str | Path], out_path: str | Path, *, truth
     readable is left out (and named in ``lost``) instead of raising, unless all are.
     ``positions``: {vehicle: [(mission time, x, y), ...]} seen from outside the agents (the
     ground's fixes, on the swarm's clock): added to ``world/vehicles/<v>/position`` after the
-    last position the vehicle's own data holds, so the recording follows it home after its agent
-    stopped logging (a find, T_max); none are added for a vehicle the data does not hold.
+    last position the vehicle's own data holds (never one it holds: ``log_positions_after``), so
+    the recording follows the vehicle home after its agent stopped logging (an agent logs its
+    fixes through the return and the landing, but one that died, was killed or lost its link
+    stops early); none are added for a vehicle the data does not hold.
     """
     paths = [Path(p) for p in paths]
     out_path = Path(out_path)
@@ -160,14 +162,21 @@ def last_position_times(chunks, vehicles) -> dict[int, float]:
     return last
 
 
+SAME_FIX_S = 0.0005  # a ground fix this close after the agent's last logged one is that fix (half a time_boot_ms)
+
+
 def log_positions_after(stream: rr.RecordingStream, positions: Mapping[int, Any], after: Mapping[int, float]) -> None:
-    """Each vehicle's ``positions`` (mission time, x, y) later than ``after[vehicle]``, as columns."""
+    """Each vehicle's ``positions`` (mission time, x, y) later than ``after[vehicle]``, as columns, in
+    time order. The agent logs its fixes through the landing: a ground row of its last fix carries
+    the same stamp, through another path's rounding (float seconds here, the file's nanoseconds),
+    so rows within ``SAME_FIX_S`` of it are that fix, not a later one."""
     for vehicle, rows in positions.items():
         if vehicle not in after:
             continue
-        data = np.array([r for r in rows if r[0] > after[vehicle]], float).reshape(-1, 3)
+        data = np.array([r for r in rows if r[0] > after[vehicle] + SAME_FIX_S], float).reshape(-1, 3)
         if not len(data):
             continue
+        data = data[np.argsort(data[:, 0], kind="stable")]  # in time order, whatever order they were heard in
         stream.send_columns(layout.position(vehicle), [rr.TimeColumn(layout.MISSION_TIME, duration=data[:, 0])],
                             rr.Points2D.columns(positions=data[:, 1:3]))
 

@@ -146,8 +146,8 @@ def print_report(data: dict, *, max_events: int = 40) -> None:
         console.print(line)
 
     table = Table(title="vehicles")
-    # the last position the recording holds: an agent logs its own while it searches (until the find
-    # or T_max); sim's mission.rrd goes on with the ground's fixes through the return and landing
+    # the last position the recording holds: an agent logs its own through the return and landing;
+    # sim's mission.rrd goes on with the ground's fixes after an agent's last (one that stopped early)
     for column in ("vehicle", "samples", "decisions", "GP images", "path points", "last logged position"):
         table.add_column(column, justify="right")
     for v in data["per_vehicle"]:
