@@ -6,19 +6,24 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from gcs_helpers import ROOT
+from test_sim import recorded_pids
 from sitl_stub.payload import PayloadSensor
 from swarm_mission.config import load_config
-from swarm_mission.gcs.ardupilot_backend import binary_argv, home_args, mission_params, parm_text
+from swarm_mission.agent.journal import journal_path
+from swarm_mission.gcs.ardupilot_backend import AUTOPILOT_PREFIX, binary_argv, home_args, mission_params, parm_text
 from swarm_mission.gcs.ardupilot_params import DefaultsError, frame_for_model, resolve_defaults
 from sitl_stub.instance import parse_defaults
+from swarm_mission.gcs.journal_tail import JournalTail
 from swarm_mission.gcs.orchestrator import CLI
 from swarm_mission.geo import arena_frame
 
@@ -166,26 +171,74 @@ def test_sim_with_the_ardupilot_backend_and_the_stub_standing_in(tmp_path):
         assert s["t_found"] > 0 and s["finder"] in (1, 2)
 
 
+DIES_AT_DECISION = 2  # vehicle 2's binary is killed once its agent has journalled this many decisions
+# wall s, safety nets only (the run ends when its agents do): the sim's own limit (--timeout). Its
+# default, from T_max and the speedup, is ~120 s of watching; under 4 CPU hogs a run measured 110-204 s
+# (start-up and pytest's collection included: past the test's old 150 s timeout), too close
+RUN_WALL_S = 360.0
+
+
+def kill_binary_mid_mission(proc: subprocess.Popen, out: Path, sysid: int, decisions: int, log: Path,
+                            deadline_s: float) -> dict:
+    """Wait for ``sysid``'s agent to journal ``decisions`` decisions with no ending (its vehicle on a
+    leg: mid-mission, on the mission's own progress, not the wall), then SIGKILL that vehicle's
+    binary (its pid from pids.json); what the journal said then, and the wall it took.
+
+    Killing it a fixed wall time after its start (what the stand-in's ``timeout`` did) raced with
+    the load: on a busy host the agents were still importing, connecting or taking off then, and a
+    stop request that came before the agent's signal handler was installed ended it at -15 with no
+    summary. A decision in the journal means its agent is running its loop (handler installed,
+    airborne, on a leg). The wait itself is wall time, bounded by ``deadline_s`` only as a safety
+    net: measured for this test (the run started to the kill) 8.6 s at a load average of 3 on the
+    2-core host, 49-91 s in 11 runs with 4 CPU hogs beside it and the test under ``nice -n 10``
+    (``deadline_s`` = 180 s: twice the worst).
+    """
+    tail = JournalTail(journal_path(out / "agents" / str(sysid), sysid), sysid)
+    start = time.monotonic()
+    while time.monotonic() - start < deadline_s:
+        if proc.poll() is not None:
+            pytest.fail(f"the run ended before vehicle {sysid}'s decision {decisions}: {log.read_text()}")
+        tail.poll()
+        assert tail.ending is None and tail.end is None, f"vehicle {sysid}'s mission ended first: {tail.ending}"
+        if tail.decisions >= decisions:
+            pid = recorded_pids(out)[f"{AUTOPILOT_PREFIX}{sysid}"]
+            os.kill(pid, signal.SIGKILL)
+            return {"decisions": tail.decisions, "wall_s": time.monotonic() - start, "pid": pid}
+        time.sleep(0.05)
+    pytest.fail(f"vehicle {sysid}'s agent made no {decisions} decisions in {deadline_s:g} s of wall")
+
+
 @pytest.mark.integration
 @pytest.mark.slow
-@pytest.mark.timeout(150)
+@pytest.mark.timeout(420)
 def test_a_binary_that_dies_mid_mission_is_reported_and_its_agent_is_stopped(tmp_path):
-    """Vehicle 2's binary is killed mid-mission: the run says so (a note, ``autopilot_exits``) and asks
-    vehicle 2's agent to stop (it ends without crashing), and vehicle 1 flies on to its own ending."""
+    """Vehicle 2's binary is killed mid-mission (on a leg after its second decision): the run says so
+    (a note, ``autopilot_exits``) and asks vehicle 2's agent to stop (it ends without crashing), and
+    vehicle 1 flies on to its own ending."""
     out = tmp_path / "run"
     argv = [sys.executable, *CLI, "sim", "configs/case1.toml", "--vehicles", "2", "--speedup", "10",
             "--out", str(out), "--ground", "", "--no-display", "--base-port", "25700",
-            "--autopilot", "ardupilot", "--ardupilot-bin", str(FAKE_BIN)]
-    env = dict(os.environ, FAKE_ARDUCOPTER_DIE_SYSID="2", FAKE_ARDUCOPTER_DIE_AFTER_S="6",
-               FAKE_ARDUCOPTER_UDP_BASE="31500")
-    proc = subprocess.run(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=140,
-                          env=env)
+            "--autopilot", "ardupilot", "--ardupilot-bin", str(FAKE_BIN), "--timeout", str(RUN_WALL_S)]
+    env = dict(os.environ, FAKE_ARDUCOPTER_UDP_BASE="31500")
+    log = tmp_path / "sim.log"  # a file, not a pipe: nothing reads it while the test waits on the journal
+    with log.open("w") as sink:
+        proc = subprocess.Popen(argv, cwd=ROOT, stdout=sink, stderr=subprocess.STDOUT, text=True, env=env)
+    try:
+        killed = kill_binary_mid_mission(proc, out, 2, DIES_AT_DECISION, log, deadline_s=RUN_WALL_S / 2)
+        proc.wait(timeout=RUN_WALL_S + 30.0 - killed["wall_s"])  # the run's own limit, then its clean-up
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    text = log.read_text()
     s = json.loads((out / "summary.json").read_text())
-    assert s["ended_by"] == "every agent finished" and not s["crashed_agents"], proc.stdout
-    assert list(s["autopilot_exits"]) == ["2"] and s["autopilot_exits"]["2"]["status"] != 0, s["autopilot_exits"]
+    assert s["ended_by"] == "every agent finished" and not s["crashed_agents"], text
+    assert list(s["autopilot_exits"]) == ["2"] and s["autopilot_exits"]["2"]["status"] == -signal.SIGKILL, \
+        s["autopilot_exits"]
     assert any("vehicle 2's ArduPilot SITL exited" in n and "asked to stop" in n for n in s["notes"]), s["notes"]
     v1, v2 = sorted(s["per_vehicle"], key=lambda v: v["sysid"])
     # stopped by the run: from link_lost_hold if its watchdog saw the silence first (idle host), else from
     # wherever the stop request found it (a loaded host: the watchdog had not yet fired); never a crash
     assert v2["exit_code"] == 1 and "stop" in v2["reason"] and not v2["success"], v2
+    assert v2["decisions"] >= killed["decisions"] and v2["final_state"] != "done", (v2, killed)
     assert v1["exit_code"] == 0 and v1["decisions"] > v2["decisions"] > 0, (v1, v2)

@@ -14,12 +14,8 @@ for a in "$@"; do
   if [ "$prev" = "--sysid" ]; then sysid=$a; fi
   prev=$a
 done
-# FAKE_ARDUCOPTER_DIE_SYSID / FAKE_ARDUCOPTER_DIE_AFTER_S: that vehicle's binary is killed after so
-# many seconds of wall (a binary that dies mid-mission)
-die=""
-if [ -n "${FAKE_ARDUCOPTER_DIE_SYSID:-}" ] && [ "$FAKE_ARDUCOPTER_DIE_SYSID" = "$sysid" ]; then
-  die="timeout -s KILL ${FAKE_ARDUCOPTER_DIE_AFTER_S:-5}"
-fi
+# (a binary that dies mid-mission: the test kills this process, its pid in the run's pids.json, at a
+# point of the mission; exec keeps the pid the orchestrator started)
 # FAKE_ARDUCOPTER_CONFIG: the mission the stand-in simulates (its field, origin, start-up), relative
 # to the checkout or absolute; the real binary needs none (default: the stub's, configs/case1.toml)
 config=""
@@ -29,6 +25,6 @@ if [ -n "${FAKE_ARDUCOPTER_CONFIG:-}" ]; then
     *) config="--config $root/$FAKE_ARDUCOPTER_CONFIG" ;;
   esac
 fi
-exec $die "${FAKE_ARDUCOPTER_PYTHON:-$root/.venv/bin/python}" -m sitl_stub.cli "$@" $config \
+exec "${FAKE_ARDUCOPTER_PYTHON:-$root/.venv/bin/python}" -m sitl_stub.cli "$@" $config \
   --set sitl.lockstep=false --set "sitl.ekf_ready_s=${FAKE_ARDUCOPTER_EKF_S:-3}" --ground "" \
   --base-port $((${FAKE_ARDUCOPTER_UDP_BASE:-31000} + 100 * instance))
