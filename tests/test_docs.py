@@ -46,13 +46,14 @@ def test_performance_tables_come_from_the_committed_results():
     committed results files: the figures cannot drift from the measurements they quote."""
     import json
 
-    from swarm_mission.bench.consistency_bench import markdown_rows
+    from swarm_mission.bench.consistency_bench import distribution_rows, markdown_rows
 
     text = (ROOT / "docs" / "performance.md").read_text()
     results = sorted((ROOT / "docs" / "results").rglob("consistency-*.json"))  # history/ too
     assert results
     for path in results:
-        for row in markdown_rows(json.loads(path.read_text())):
+        report = json.loads(path.read_text())
+        for row in markdown_rows(report) + distribution_rows(report):
             assert row in text, f"{path.name}: {row}"
 
 
