@@ -166,11 +166,17 @@ def test_radio_loss_30_percent_with_half_a_second_latency_loses_and_delays_but_t
         lost, offered = radio_loss(s)
         delays = plan_delays(out, range(1, 6))
         runs[name] = dict(s=s, lost=lost, offered=offered, delay=statistics.median(delays), min_delay=min(delays),
+                          max_delay=max(delays), p10_delay=statistics.quantiles(delays, n=10)[0],
                           heard_found=sum(1 for v in s["per_vehicle"] if v["found"]))
     assert runs["lossless"]["lost"] == 0 and runs["lossless"]["delay"] < 0.3
     lossy = runs["lossy"]
     assert lossy["offered"] > 200 and 0.2 < lossy["lost"] / lossy["offered"] < 0.4, (lossy["lost"], lossy["offered"])
-    assert lossy["min_delay"] > 0.35 and 0.45 < lossy["delay"] < 1.5, (lossy["min_delay"], lossy["delay"])
+    # Each delay is two agents' mission-time stamps apart, and a stamp is off by up to ~0.1 s of sim (the
+    # lossless run: -0.09 to +0.04 s around 0 in a fresh-clone CI run; one lossy plan there read 0.314 s
+    # against 0.43-0.56 s for the other 124). So: every plan slower than any lossless one (the latency
+    # applies to all), nine in ten past 0.35 s, and the median at the 0.5 s latency.
+    assert lossy["min_delay"] > runs["lossless"]["max_delay"] + 0.1, (lossy["min_delay"], runs["lossless"]["max_delay"])
+    assert lossy["p10_delay"] > 0.35 and 0.45 < lossy["delay"] < 1.5, (lossy["p10_delay"], lossy["delay"])
     report(f"radio loss 0.3 + latency 0.5 s, seed {seed}",
            tau_lossless=runs["lossless"]["s"]["tau"], tau_lossy=lossy["s"]["tau"],
            t_found_lossless=runs["lossless"]["s"]["t_found"], t_found_lossy=lossy["s"]["t_found"],
