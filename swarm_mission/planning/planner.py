@@ -229,18 +229,24 @@ ROBUST_OPTIMIZER = "robust"
 # The robust optimizer's exploring decisions (docs/algorithm.md, "robust"; chosen on the world suite):
 FAR_EXPLORATION = 0.5  # Σ in reach below this fraction of the arena's largest σ: fly toward that point instead
 PREDICTED_GAIN = 0.05  # of the samples' range: μ(x̄*) above the best sample by more is a prediction worth flying to
+CONFIDENT_GAIN = 1.0  # posterior σ(x̄*): a smaller gain above the best sample is worth a far leg when at least this sure
 
 
 def model_predicts_better(gp: GaussianProcess, x_star, y: np.ndarray, best_observed, params: PlannerParams) -> bool:
     """In a trap: is x̄* worth a leg? The model predicts it PREDICTED_GAIN of the samples' range above
-    the best sample, or above it at all and at least a leg's reach away from it (another peak the
-    swarm has seen the flank of, not the top of the one it stands on: a leg there either finds the
-    source or a better sample, which ends the trap)."""
+    the best sample; or it predicts it above the best sample with confidence — the gain at least
+    CONFIDENT_GAIN posterior standard deviations, P(f(x̄*) > best) ≥ Φ(1) ≈ 0.84 — and x̄* is at least
+    a leg's reach from that sample (another peak the swarm has seen the flank of, not the top of the
+    one it stands on: a leg there either finds the source or a better sample, which ends the trap).
+    Without the confidence, equal peaks the model knows to a few 1e-4 of the range drew the swarm
+    from one to the next across the arena (the drone case, 3 robots, seed 2)."""
     point = np.asarray(x_star, float).reshape(1, 2)
-    gain = float(gp.predict(point)[0]) - float(y.max())
+    mean, std = gp.predict(point, return_std=True)
+    gain = float(mean[0]) - float(y.max())
     if gain > PREDICTED_GAIN * float(y.max() - y.min()):
         return True
-    return gain > 0 and math.dist(tuple(point[0]), tuple(np.asarray(best_observed, float))) >= params.reach
+    far = math.dist(tuple(point[0]), tuple(np.asarray(best_observed, float))) >= params.reach
+    return gain > 0 and gain >= CONFIDENT_GAIN * float(std[0]) and far
 
 
 def stalled(waypoint, position, params: PlannerParams) -> bool:

@@ -161,7 +161,8 @@ def test_a_better_sample_ends_the_goal_with_the_trap():
 
 def test_the_model_is_worth_a_leg_where_another_peak_beats_the_best_sample():
     """In a trap, x̄* is flown to when the model predicts it 5 % of the samples' range above the best
-    sample, or above it at all a leg or more away from it (the flank of another peak)."""
+    sample, or above it with confidence (the gain at least one posterior σ) a leg or more away from
+    it (the flank of another peak)."""
     from types import SimpleNamespace
 
     from swarm_mission.planning.planner import model_predicts_better
@@ -170,14 +171,18 @@ def test_the_model_is_worth_a_leg_where_another_peak_beats_the_best_sample():
     y = np.array([0.0, 1.0])
     best = np.array([0.5, 0.5])
 
-    def model(mu):
-        return SimpleNamespace(predict=lambda p: np.full(len(p), mu))
+    def model(mu, sd=0.001):
+        def predict(p, return_std=False):
+            mean = np.full(len(p), mu)
+            return (mean, np.full(len(p), sd)) if return_std else mean
+        return SimpleNamespace(predict=predict)
 
     far = best + [params.reach, 0.0]
     near = best + [0.5 * params.reach, 0.0]
-    assert model_predicts_better(model(1.06), near, y, best, params)  # 6 % of the range above: anywhere
+    assert model_predicts_better(model(1.06, sd=0.5), near, y, best, params)  # 6 % of the range above: anywhere
     assert not model_predicts_better(model(1.01), near, y, best, params)  # a little above, on the same peak
-    assert model_predicts_better(model(1.01), far, y, best, params)  # a little above, a leg away
+    assert model_predicts_better(model(1.01), far, y, best, params)  # a little above, a leg away, sure of it
+    assert not model_predicts_better(model(1.01, sd=0.02), far, y, best, params)  # a little above, unsure
     assert not model_predicts_better(model(0.99), far, y, best, params)  # below the best sample
 
 
