@@ -229,24 +229,27 @@ ROBUST_OPTIMIZER = "robust"
 # The robust optimizer's exploring decisions (docs/algorithm.md, "robust"; chosen on the world suite):
 FAR_EXPLORATION = 0.5  # Σ in reach below this fraction of the arena's largest σ: fly toward that point instead
 PREDICTED_GAIN = 0.05  # of the samples' range: μ(x̄*) above the best sample by more is a prediction worth flying to
-CONFIDENT_GAIN = 1.0  # posterior σ(x̄*): a smaller gain above the best sample is worth a far leg when at least this sure
+KNOWN_PEAK = 0.25  # of PREDICTED_GAIN's margin: σ(x̄*) below it, x̄* is known as well as a sample
 
 
 def model_predicts_better(gp: GaussianProcess, x_star, y: np.ndarray, best_observed, params: PlannerParams) -> bool:
     """In a trap: is x̄* worth a leg? The model predicts it PREDICTED_GAIN of the samples' range above
-    the best sample; or it predicts it above the best sample with confidence — the gain at least
-    CONFIDENT_GAIN posterior standard deviations, P(f(x̄*) > best) ≥ Φ(1) ≈ 0.84 — and x̄* is at least
-    a leg's reach from that sample (another peak the swarm has seen the flank of, not the top of the
-    one it stands on: a leg there either finds the source or a better sample, which ends the trap).
-    Without the confidence, equal peaks the model knows to a few 1e-4 of the range drew the swarm
-    from one to the next across the arena (the drone case, 3 robots, seed 2)."""
+    the best sample; or above it at all, at least a leg's reach from that sample (another peak the
+    swarm has seen the flank of, not the top of the one it stands on: a leg there either finds the
+    source or a better sample, which ends the trap) — unless the model knows x̄* as well as a sample
+    (σ(x̄*) below KNOWN_PEAK of that 5 % margin) and still cannot tell it from the best sample (the
+    gain below σ(x̄*)): a leg there would only confirm a tie. Those ties, equal peaks known to a few
+    1e-4 of the range, drew the drone case's three robots (seed 2) from one peak to the next across
+    the arena and back until T_max."""
     point = np.asarray(x_star, float).reshape(1, 2)
     mean, std = gp.predict(point, return_std=True)
-    gain = float(mean[0]) - float(y.max())
-    if gain > PREDICTED_GAIN * float(y.max() - y.min()):
+    gain, sigma = float(mean[0]) - float(y.max()), float(std[0])
+    margin = PREDICTED_GAIN * float(y.max() - y.min())
+    if gain > margin:
         return True
     far = math.dist(tuple(point[0]), tuple(np.asarray(best_observed, float))) >= params.reach
-    return gain > 0 and gain >= CONFIDENT_GAIN * float(std[0]) and far
+    a_known_tie = sigma < KNOWN_PEAK * margin and gain < sigma
+    return gain > 0 and far and not a_known_tie
 
 
 def stalled(waypoint, position, params: PlannerParams) -> bool:

@@ -161,8 +161,8 @@ def test_a_better_sample_ends_the_goal_with_the_trap():
 
 def test_the_model_is_worth_a_leg_where_another_peak_beats_the_best_sample():
     """In a trap, x̄* is flown to when the model predicts it 5 % of the samples' range above the best
-    sample, or above it with confidence (the gain at least one posterior σ) a leg or more away from
-    it (the flank of another peak)."""
+    sample, or above it at all a leg or more away from it (the flank of another peak), unless the
+    model knows x̄* as well as a sample and cannot tell it from the best one (a known tie)."""
     from types import SimpleNamespace
 
     from swarm_mission.planning.planner import model_predicts_better
@@ -182,7 +182,8 @@ def test_the_model_is_worth_a_leg_where_another_peak_beats_the_best_sample():
     assert model_predicts_better(model(1.06, sd=0.5), near, y, best, params)  # 6 % of the range above: anywhere
     assert not model_predicts_better(model(1.01), near, y, best, params)  # a little above, on the same peak
     assert model_predicts_better(model(1.01), far, y, best, params)  # a little above, a leg away, sure of it
-    assert not model_predicts_better(model(1.01, sd=0.02), far, y, best, params)  # a little above, unsure
+    assert model_predicts_better(model(1.01, sd=0.03), far, y, best, params)  # unsure, room for a real rise
+    assert not model_predicts_better(model(1.0002, sd=0.001), far, y, best, params)  # a known tie
     assert not model_predicts_better(model(0.99), far, y, best, params)  # below the best sample
 
 
