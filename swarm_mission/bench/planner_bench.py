@@ -10,6 +10,7 @@ brute-force search of the reachable disk with the exact σ (every pending point,
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import replace
@@ -107,47 +108,79 @@ def replace_sigma(obj, sigma_field):
 
 def run(samples: int, peers: int, decisions: int = 10, seed: int = 0, *, config_path: Path,
         mission_time: float = 200.0, gap: bool = True, variant: str | None = None, optimizer: str | None = None) -> dict:
+    """One optimizer's figures (the config's, or ``optimizer``)."""
+    return run_interleaved([optimizer], samples, peers, decisions, seed, config_path=config_path,
+                           mission_time=mission_time, gap=gap, variant=variant)[0]
+
+
+def run_interleaved(optimizers, samples: int, peers: int, decisions: int = 10, seed: int = 0, *, config_path: Path,
+                    mission_time: float = 200.0, gap: bool = True, variant: str | None = None) -> list[dict]:
+    """Each optimizer's figures on the same problem, its decisions interleaved with the others'.
+
+    Decision k is taken by every optimizer in turn (the order rotated by one at each k) before
+    decision k + 1: a drift of the machine's speed over the run (another job starting, the CPU
+    clocking down) falls on every optimizer alike. Run one after another, the shared stages (fit,
+    pending, σ grid: the same work for every optimizer) read 20 % slower for the last optimizer
+    than for the first under a fresh-clone CI run beside it. Each optimizer has its own warm start
+    and its own copy of the random stream, so its decisions are the ones it takes alone."""
     config = load_config(config_path)
-    params = params_from_config(config, variant)
-    if optimizer is not None:
-        params = replace(params, optimizer=optimizer)
+    base = params_from_config(config, variant)
     field = SignalField(config.world)
     rng = np.random.default_rng(seed)
-    X_all, y_all, ends = realistic_legs(params, field, samples + 40 * decisions, rng)
-    peer_plans = random_peer_legs(params, peers, rng)
-    times, gaps, used, pending, hyper, stages = [], [], [], [], None, []
+    X_all, y_all, ends = realistic_legs(base, field, samples + 40 * decisions, rng)
+    peer_plans = random_peer_legs(base, peers, rng)
     window_ends = [e for e in ends if e[1] >= samples][:decisions]
-    for robot, end, position in window_ends:
+    runs = [_OptimizerRun(base if name is None else replace(base, optimizer=name), copy.deepcopy(rng))
+            for name in optimizers]
+    for k, (robot, end, position) in enumerate(window_ends):
         X, y = X_all[end - samples : end], y_all[end - samples : end]
-        decision = decide(tuple(position), X, y, peer_plans, params, mission_time, rng, robot_index=1,
-                          n_robots=peers + 1, decision_index=5, warm_start=hyper, clock=time.perf_counter)
-        plan = decision.plan
-        hyper = plan.hyper
-        times.append(plan.timings_ms["total"])
-        stages.append(plan.timings_ms)
-        used.append(plan.samples_used)
-        pending.append(plan.pending_used)
-        if gap:
-            gaps.append(optimality_gap(decision, peer_plans, params))
-    cholesky_ms = time_cholesky(X_all[-samples:], hyper)
-    median_ms = float(np.median(times))
-    return {
-        "samples": samples,
-        "peers": peers,
-        "decisions": len(times),
-        "variant": params.variant,
-        "optimizer": params.optimizer,
-        "median_ms": round(median_ms, 3),
-        "p95_ms": round(float(np.percentile(times, 95)), 3),
-        "stages_median_ms": {k: round(float(np.median([s.get(k, 0.0) for s in stages])), 3)
-                             for k in ("fit", "x_star", "pending", "sigma_grid", "optimize")},
-        "cholesky_ms": round(cholesky_ms, 3),
-        "ratio_to_cholesky": round(median_ms / cholesky_ms, 2),
-        "optimality_gap_median": round(float(np.median(gaps)), 5) if gaps else None,
-        "optimality_gap_max": round(float(np.max(gaps)), 5) if gaps else None,
-        "samples_used": int(np.median(used)),
-        "pending_known": peers * int(math.ceil(params.reach * params.sensor_rate / params.speed - 1e-9)),
-        "pending_used_median": int(np.median(pending)),
-        "length_scale": round(hyper.length_scale, 3) if hyper else None,
-        "seed": seed,
-    }
+        for i in range(len(runs)):
+            one = runs[(i + k) % len(runs)]
+            decision = decide(tuple(position), X, y, peer_plans, one.params, mission_time, one.rng, robot_index=1,
+                              n_robots=peers + 1, decision_index=5, warm_start=one.hyper, clock=time.perf_counter)
+            one.record(decision.plan)
+            if gap:
+                one.gaps.append(optimality_gap(decision, peer_plans, one.params))
+    return [one.figures(samples, peers, seed, cholesky_ms=time_cholesky(X_all[-samples:], one.hyper)) for one in runs]
+
+
+class _OptimizerRun:
+    """One optimizer's state and timings in an interleaved benchmark."""
+
+    def __init__(self, params, rng: np.random.Generator):
+        self.params, self.rng, self.hyper = params, rng, None
+        self.times, self.gaps, self.used, self.pending, self.stages, self.waypoints = [], [], [], [], [], []
+
+    def record(self, plan) -> None:
+        self.hyper = plan.hyper
+        self.times.append(plan.timings_ms["total"])
+        self.stages.append(plan.timings_ms)
+        self.used.append(plan.samples_used)
+        self.pending.append(plan.pending_used)
+        self.waypoints.append([round(float(v), 6) for v in plan.waypoint])
+
+    def figures(self, samples: int, peers: int, seed: int, cholesky_ms: float) -> dict:
+        params, times, gaps, hyper = self.params, self.times, self.gaps, self.hyper
+        median_ms = float(np.median(times))
+        return {
+            "samples": samples,
+            "peers": peers,
+            "decisions": len(times),
+            "variant": params.variant,
+            "optimizer": params.optimizer,
+            "median_ms": round(median_ms, 3),
+            "p95_ms": round(float(np.percentile(times, 95)), 3),
+            "stages_median_ms": {k: round(float(np.median([s.get(k, 0.0) for s in self.stages])), 3)
+                                 for k in ("fit", "x_star", "pending", "sigma_grid", "optimize")},
+            "cholesky_ms": round(cholesky_ms, 3),
+            "ratio_to_cholesky": round(median_ms / cholesky_ms, 2),
+            "optimality_gap_median": round(float(np.median(gaps)), 5) if gaps else None,
+            "optimality_gap_max": round(float(np.max(gaps)), 5) if gaps else None,
+            "samples_used": int(np.median(self.used)),
+            "pending_known": peers * int(math.ceil(params.reach * params.sensor_rate / params.speed - 1e-9)),
+            "pending_used_median": int(np.median(self.pending)),
+            "length_scale": round(hyper.length_scale, 3) if hyper else None,
+            "seed": seed,
+            "interleaved": True,
+            "waypoints": self.waypoints,
+        }

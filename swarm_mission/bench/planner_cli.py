@@ -27,25 +27,25 @@ def register(sub) -> None:
     parser.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
                         help=f"mission TOML (default configs/{DEFAULT_CONFIG.name})")
     parser.add_argument("--optimizer", choices=OPTIMIZERS, action="append",
-                        help="planner.optimizer to measure (repeatable; default: every one, each on the same problem)")
+                        help="planner.optimizer to measure (repeatable; default: every one, each on the same problem, "
+                             "their decisions interleaved)")
     parser.add_argument("--no-gap", action="store_true", help="skip the brute-force optimality check")
     parser.add_argument("--json", type=Path, help="write the figures here as JSON")
     parser.set_defaults(func=main)
 
 
 def main(args) -> int:
-    from .planner_bench import run
+    from .planner_bench import run_interleaved
 
-    results = []
-    for optimizer in args.optimizer or OPTIMIZERS:
-        result = run(args.samples, args.peers, args.decisions, args.seed, config_path=args.config, gap=not args.no_gap,
-                     variant=args.variant, optimizer=optimizer)
+    optimizers = args.optimizer or list(OPTIMIZERS)
+    results = run_interleaved(optimizers, args.samples, args.peers, args.decisions, args.seed, config_path=args.config,
+                              gap=not args.no_gap, variant=args.variant)
+    for optimizer, result in zip(optimizers, results):
         gap = ("gap not checked (--no-gap)" if result["optimality_gap_median"] is None else
                f"gap median {result['optimality_gap_median']} max {result['optimality_gap_max']}")
         print(f"planner N={result['samples']} M={result['peers']} optimizer={optimizer}: median "
               f"{result['median_ms']:.1f} ms, p95 {result['p95_ms']:.1f} ms, cholesky {result['cholesky_ms']:.2f} ms, "
               f"ratio {result['ratio_to_cholesky']:.1f}, {gap}", file=sys.stderr, flush=True)
-        results.append(result)
     document = json.dumps(results[0] if len(results) == 1 else results, indent=2) + "\n"
     sys.stdout.write(document)
     if args.json:
