@@ -57,7 +57,7 @@ def test_performance_tables_come_from_the_committed_results():
             assert row in text, f"{path.name}: {row}"
 
 
-EXPERIMENTS = ("table1.json", "scaling.json", "table1-robust.json")
+EXPERIMENTS = ("table1.json", "scaling.json", "table1-robust.json", "table1-case2-40-seeds.json")
 
 
 @pytest.mark.parametrize("name", EXPERIMENTS)
