@@ -136,8 +136,8 @@ def least_known_point(gp: GaussianProcess, peer_plans, params: PlannerParams, gr
     σ is conditioned on every peer's pending samples, as Σ is (Eq. knowledgeGain), on a ``grid`` ×
     ``grid`` lattice over the arena. Without ``near`` the node where σ is largest; with it the node
     nearest ``near`` among those at least FAR_EXPLORATION of the largest σ (the nearest frontier:
-    the largest σ always sits in a corner, and crossing the arena to it leaves everything unknown on
-    the way for later)."""
+    the largest σ usually sits in a corner, and crossing the arena to it leaves everything unknown
+    on the way for later)."""
     (x0, x1), (y0, y1) = params.arena
     gx, gy = np.meshgrid(np.linspace(x0, x1, grid), np.linspace(y0, y1, grid))
     nodes = np.column_stack([gx.ravel(), gy.ravel()])
