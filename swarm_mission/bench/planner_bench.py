@@ -120,8 +120,8 @@ def run_interleaved(optimizers, samples: int, peers: int, decisions: int = 10, s
     Decision k is taken by every optimizer in turn (the order rotated by one at each k) before
     decision k + 1: a drift of the machine's speed over the run (another job starting, the CPU
     clocking down) falls on every optimizer alike. Run one after another, the shared stages (fit,
-    pending, σ grid: the same work for every optimizer) read 20 % slower for the last optimizer
-    than for the first under a fresh-clone CI run beside it. Each optimizer has its own warm start
+    pending, σ grid: the same work for every optimizer) drifted by up to 20 % between the first
+    optimizer and the last (docs/performance.md, "bench planner"). Each optimizer has its own warm start
     and its own copy of the random stream, so its decisions are the ones it takes alone."""
     config = load_config(config_path)
     base = params_from_config(config, variant)
