@@ -127,6 +127,7 @@ class TransitRules:
             self.fx.observe("on_model", self.settings.sysid, e.inputs.mission_time, e.inputs.X, e.inputs.y,
                             plan.hyper)
         self.summary.escapes += int(getattr(plan, "escaped", False))  # planner.optimizer = "algorithm1-escape"
+        self.summary.peak_legs += int(getattr(plan, "optimizer", "") == "peak")  # planner.optimizer = "robust"
         leg.warm_start = plan.hyper
         leg.planner_memory = getattr(plan, "memory", None)  # planner.optimizer = "robust" (planning/robust.py)
         leg.last_plan = plan

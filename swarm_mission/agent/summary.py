@@ -51,6 +51,7 @@ class AgentSummary:
     t_end: float = 0.0  # mission s when the agent stopped
     decisions: int = 0
     escapes: int = 0  # this run's decisions whose stalled line-8 solve took the global search (Plan.escaped)
+    peak_legs: int = 0  # this run's legs the robust optimizer flew straight at x̄* (Plan.optimizer "peak")
     waypoints: int = 0
     targets_sent: int = 0  # SET_POSITION_TARGET_GLOBAL_INT messages (waypoints, re-sends, climbs)
     waypoint_resends: int = 0

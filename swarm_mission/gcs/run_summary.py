@@ -100,6 +100,7 @@ def vehicle_entry(sysid: int, summary: dict | None, state, n_obs: int, rmse: flo
         "tunnel_duplicates": tunnel.get("duplicates"),
         "decisions": s.get("decisions", state.decisions if state is not None else None),
         "escapes": s.get("escapes"),  # planner.optimizer = "algorithm1-escape": stalled solves handed to "global"
+        "peak_legs": s.get("peak_legs"),  # planner.optimizer = "robust": legs straight at the model's peak in reach
         "planning_ms": [float(v) for v in planning],
         "planning_ms_median": median(planning),
         "planning_ms_p95": percentile(planning, 95.0),

@@ -42,8 +42,8 @@ class Plan:
     pending_known: int = 0  # peers' pending samples before reduction
     clipped: bool = False  # Sync only: the leg had to be shortened to stay in the arena
     lipschitz: float | None = None  # the L the penalty used (planner.lipschitz, or its estimate)
-    optimizer: str = ""  # which acquisition search chose the waypoint ("algorithm1", "global", or "explore": the robust
-    # optimizer's explorative decision); first decisions: planner.optimizer
+    optimizer: str = ""  # which acquisition search chose the waypoint ("algorithm1", "global", or the robust
+    # optimizer's "explore" (a trap's decision) and "peak" (a leg at x̄*)); first decisions: planner.optimizer
     escaped: bool = False  # "algorithm1-escape": line 8's solve stalled (``stalled``), the global search chose;
     # "robust": the decision was in a trap (planning/robust.py) and explored
     memory: SearchMemory | None = None  # "robust" only: pass back as memory next time (planning/robust.py)
@@ -230,6 +230,10 @@ ROBUST_OPTIMIZER = "robust"
 FAR_EXPLORATION = 0.5  # Σ in reach below this fraction of the arena's largest σ: fly toward that point instead
 PREDICTED_GAIN = 0.05  # of the samples' range: μ(x̄*) above the best sample by more is a prediction worth flying to
 KNOWN_PEAK = 0.25  # of PREDICTED_GAIN's margin: σ(x̄*) below it, x̄* is known as well as a sample
+# The robust optimizer's peak leg (docs/algorithm.md, "robust"; chosen on Case 2's 40 seeds, measured on the suite):
+PEAK_IN_REACH = 1.5  # legs (V·T): x̄* at most this far is flown at (a leg ends on it, or half a leg short)
+SURE_GAIN = 3.0  # posterior σ(x̄*): the predicted gain must exceed this many (and PREDICTED_GAIN's margin)
+PEAK_VARIANTS = ("bayes-swarm", "no-penalty")  # the variants whose α weighs exploitation and whose legs may end short
 
 
 def model_predicts_better(gp: GaussianProcess, x_star, y: np.ndarray, best_observed, params: PlannerParams) -> bool:
@@ -250,6 +254,32 @@ def model_predicts_better(gp: GaussianProcess, x_star, y: np.ndarray, best_obser
     far = math.dist(tuple(point[0]), tuple(np.asarray(best_observed, float))) >= params.reach
     a_known_tie = sigma < KNOWN_PEAK * margin and gain < sigma
     return gain > 0 and far and not a_known_tie
+
+
+def peak_in_reach(gp: GaussianProcess, x_star, y: np.ndarray, position, params: PlannerParams) -> bool:
+    """Is x̄* a sure improvement close by? It lies at most PEAK_IN_REACH legs from the robot (and at
+    least a sample spacing), and the model predicts it above the best sample by PREDICTED_GAIN of the
+    samples' range and by SURE_GAIN posterior σ(x̄*). Line 8 does not always fly there: Ω (Eq.
+    sourceSeeking) is weighted by α, which is small until late in the mission (0.18 at t = 180 s of
+    Case 2's 1000), so Σ along a leg to an unsampled corner can outweigh it. Traced in Case 2 (seed 3,
+    t = 180 s): a robot 4.1 m from x̄* (μ 1.39 against a best sample of 1.14, σ 0.010) flew to the
+    arena's corner, and the source was found one leg later by another robot (τ 0.454, not 0.41)."""
+    if params.variant not in PEAK_VARIANTS or y.size == 0:
+        return False
+    point = np.asarray(x_star, float).reshape(1, 2)
+    distance = math.dist(tuple(point[0]), position)
+    if not params.sample_spacing <= distance <= PEAK_IN_REACH * params.reach:
+        return False
+    mean, std = gp.predict(point, return_std=True)
+    gain = float(mean[0]) - float(y.max())
+    return gain > PREDICTED_GAIN * float(y.max() - y.min()) and gain > SURE_GAIN * float(std[0])
+
+
+def _leg_at(x_star, position, objective: "Acquisition", params: PlannerParams) -> "_Explored":
+    """A full leg straight at x̄* (the maximizer of Ω in reach, Eq. sourceSeeking; shorter if x̄* is nearer)."""
+    toward = project_into_disk(np.asarray(x_star, float), np.asarray(position, float), params.reach, params.arena)[0]
+    exploit = objective.with_alpha(1.0)
+    return _Explored(toward, float(exploit(toward.reshape(1, 2))[0]), 1, False, exploit)
 
 
 def stalled(waypoint, position, params: PlannerParams) -> bool:
@@ -284,9 +314,12 @@ class _Explored(Maximum):
 
 def _robust_search(objective: "Acquisition", position, x_star, best_observed, params: PlannerParams, rng,
                    memory: SearchMemory, least_known: Callable[[], tuple[np.ndarray, float]],
-                   predicts_better: Callable[[], bool] = lambda: False
+                   predicts_better: Callable[[], bool] = lambda: False,
+                   peak_near: Callable[[], bool] = lambda: False,
                    ) -> tuple[Maximum, str, bool, SearchMemory]:
-    """The robust optimizer (planning/robust.py): line 8's solve unless the decision is in a trap.
+    """The robust optimizer (planning/robust.py): line 8's solve unless the decision is in a trap or
+    the model's peak is a sure improvement in reach (``peak_near()``, ``peak_in_reach``: then a full
+    leg straight at x̄*, the search "peak", which is not a trap and leaves the memory as it is).
     In a trap: a full leg toward x̄* if the model predicts it better than every sample
     (``predicts_better()``, asked only in a trap); else, while a far exploration's goal is not
     reached, a full leg toward it; else the explorative decision — Eq. mainObjectiveFunc with α = 0
@@ -294,6 +327,8 @@ def _robust_search(objective: "Acquisition", position, x_star, best_observed, pa
     (its leg a stall, or its Σ below FAR_EXPLORATION of the arena's largest σ), then full legs
     toward ``least_known()`` (the nearest well-unknown place) as the new goal. Returns (maximum,
     search, explored, the memory after it)."""
+    if not memory.exploring and peak_near():
+        return _leg_at(x_star, position, objective, params), "peak", False, memory
     if not memory.exploring:
         literal = _line8_solve(objective, position, best_observed, params)
         waypoint = (float(literal.point[0]), float(literal.point[1]))
@@ -302,11 +337,7 @@ def _robust_search(objective: "Acquisition", position, x_star, best_observed, pa
     if predicts_better() and math.dist(tuple(np.asarray(x_star, float)), position) >= params.sample_spacing:
         # the model's maximum is better than every sample and not visited: a full leg straight at it (the
         # maximizer of Ω in reach, Eq. sourceSeeking) — it ends the trap if the model is right
-        toward = project_into_disk(np.asarray(x_star, float), np.asarray(position, float), params.reach,
-                                   params.arena)[0]
-        exploit = objective.with_alpha(1.0)
-        value = float(exploit(toward.reshape(1, 2))[0])
-        return _Explored(toward, value, 1, False, exploit), "explore", True, memory.trapped(memory.goal)
+        return _leg_at(x_star, position, objective, params), "explore", True, memory.trapped(memory.goal)
     explorative = objective.with_alpha(0.0)
     here = np.asarray(position, float)
     if memory.goal is not None and math.dist(memory.goal, position) >= params.sample_spacing:
@@ -428,7 +459,8 @@ def decide(position, X, y, peer_plans, params: PlannerParams, mission_time: floa
         best, search, escaped, memory = _robust_search(
             objective, position, x_star, best_observed, params, rng, memory,
             lambda: least_known_point(gp, peers, params, near=position),
-            predicts_better=lambda: model_predicts_better(gp, x_star, yd, best_observed, params))
+            predicts_better=lambda: model_predicts_better(gp, x_star, yd, best_observed, params),
+            peak_near=lambda: peak_in_reach(gp, x_star, yd, position, params))
         memory = memory.remember(position)
     else:
         best, search = _line8_solve(objective, position, best_observed, params), "algorithm1"

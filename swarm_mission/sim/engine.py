@@ -85,6 +85,7 @@ class RobotState:
     sampled_until: float = 0.0
     decisions: int = 0
     escapes: int = 0  # Plan.escaped decisions (planner.optimizer = "algorithm1-escape")
+    peak_legs: int = 0  # decisions the robust optimizer flew straight at x̄* (Plan.optimizer == "peak")
     hyper: Any = None
     memory: Any = None  # the planner's memory (Plan.memory), handed back at the next decision
     distance_done: float = 0.0  # over completed legs
@@ -255,6 +256,7 @@ class MissionRun:
         elapsed_ms = (self.clock() - started) * 1e3 if self.clock else None
         robot.decisions += 1
         robot.escapes += int(getattr(plan, "escaped", False))
+        robot.peak_legs += int(getattr(plan, "optimizer", "") == "peak")
         if plan is None:  # the robot has nothing more to do (end of a lawnmower path)
             robot.parked = True
             robot.leg = make_leg(position, position, t, self.speed)
@@ -363,7 +365,7 @@ class MissionRun:
             flown = robot.distance_done + (0.0 if robot.parked else robot.leg.distance_flown_by(t_end))
             summaries.append(RobotSummary(robot.index, flown, robot.decisions, robot.samples_taken, robot.knowledge.n,
                                           rmse_by_robot.get(robot.index), robot.path + [(t_end, *end)],
-                                          escapes=robot.escapes))
+                                          escapes=robot.escapes, peak_legs=robot.peak_legs))
         swarm = [v for k, v in rmse_by_robot.items() if k in self.swarm_sample]
         found = finder is not None
         result = MissionResult(
@@ -376,6 +378,7 @@ class MissionRun:
             mapping_rmse_finder=rmse_by_robot.get(finder) if finder is not None else None,
             mapping_robots=len(swarm) if self.mapping == "swarm" else 0,
             decisions=sum(r.decisions for r in self.robots), escapes=sum(r.escapes for r in self.robots),
+            peak_legs=sum(r.peak_legs for r in self.robots),
             planning_ms_median=median(self.planning_ms), planning_ms_p95=percentile(self.planning_ms, 95.0),
             max_samples=max(self.samples_seen, default=0),
             distance_m_mean=float(np.mean([s.distance_m for s in summaries])),

@@ -16,6 +16,7 @@ class RobotSummary:
     mapping_rmse: float | None  # δ of this robot's model at the mission's end (None: not computed)
     path: list[tuple[float, float, float]] = field(default_factory=list)  # (t, x, y) at each leg start, then the end
     escapes: int = 0  # decisions "algorithm1-escape" handed to the global search (Plan.escaped)
+    peak_legs: int = 0  # decisions "robust" flew straight at x̄*, the model's peak in reach (Plan.optimizer "peak")
 
 
 @dataclass
@@ -50,11 +51,12 @@ class MissionResult:
     wall_s: float | None = None  # filled in by the shell that ran it
     optimizer: str = ""  # planner.optimizer ("algorithm1", "global", "algorithm1-escape"), "lawnmower" for the baseline
     escapes: int = 0  # all robots: decisions whose stalled line-8 solve was replaced by the global search
+    peak_legs: int = 0  # all robots: the robust optimizer's legs straight at x̄* (planner.peak_in_reach)
     abandoned: bool = False  # ended early: every robot in a stall or cycle (simulate's abandon_after_trap)
 
     SUMMARY_KEYS = (
         "config", "variant", "optimizer", "seed", "robots", "found", "t_found", "tau", "t_idealized", "t_end", "finder",
-        "mapping_rmse", "mapping_rmse_finder", "mapping_robots", "decisions", "escapes", "planning_ms_median",
+        "mapping_rmse", "mapping_rmse_finder", "mapping_robots", "decisions", "escapes", "peak_legs", "planning_ms_median",
         "planning_ms_p95", "max_samples", "distance_m_mean", "messages_sent", "messages_delivered",
         "messages_lost", "messages_out_of_range", "events", "wall_s", "abandoned",
     )
@@ -83,7 +85,7 @@ class MissionResult:
         delta = f"{self.mapping_rmse:.4f}" if self.mapping_rmse is not None else "-"
         plan = f"{self.planning_ms_median:.1f}/{self.planning_ms_p95:.1f} ms" if self.planning_ms_median is not None else "-"
         return (f"{self.config} {self.variant} optimizer={self.optimizer} robots={self.robots} seed={self.seed}: {where}; "
-                f"delta={delta}; decisions={self.decisions}; escapes={self.escapes}; planning median/p95={plan}; max_samples={self.max_samples}")
+                f"delta={delta}; decisions={self.decisions}; escapes={self.escapes}; peak_legs={self.peak_legs}; planning median/p95={plan}; max_samples={self.max_samples}")
 
 
 def _plain(value):

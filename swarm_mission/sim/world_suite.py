@@ -74,7 +74,7 @@ def mission_record(spec: MissionSpec, result: dict) -> dict:
         cycles.append(cycle)
     return {"world": spec.label, "robots": spec.robots, "seed": spec.seed, "optimizer": spec.row,
             "found": result["found"], "tau": result["tau"], "decisions": result["decisions"],
-            "explored": result["escapes"], "abandoned": result.get("abandoned", False),
+            "explored": result["escapes"], "peak_legs": result.get("peak_legs", 0), "abandoned": result.get("abandoned", False),
             "longest_stall": max(stalls, default=0), "longest_cycle": max(cycles, default=0),
             "planning_ms_median": result["planning_ms_median"], "t_end": result["t_end"]}
 

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarm_mission.planning.planner import decide, plan_next_waypoint
+from swarm_mission.planning.planner import decide, peak_in_reach, plan_next_waypoint
 from swarm_mission.planning.robust import RECENT, SearchMemory, leaves_no_trap
 
 from test_algorithm1 import literal_beside, plan_of, stall_scene
@@ -48,14 +48,90 @@ def test_a_stall_and_a_return_are_traps_a_leg_elsewhere_is_not():
 @given(seed=st.integers(0, 10**6), t=st.floats(0.0, 100.0),
        variant=st.sampled_from(["bayes-swarm", "sync", "explorative", "no-penalty"]))
 def test_robust_keeps_every_literal_waypoint_that_leaves_no_trap(seed, t, variant):
-    """Where line 8 works the robust optimizer is line 8, bit for bit (the paper's bias toward x̂₀)."""
+    """Where line 8 works the robust optimizer is line 8, bit for bit (the paper's bias toward x̂₀),
+    unless the model's peak is a sure improvement in reach: then a leg straight at x̄*."""
     X, y, plans, pos, params, literal, plan = literal_beside("robust", seed, t, variant, memory=SearchMemory())
-    if math.dist(literal, pos) >= params.sample_spacing:
+    model = decide(pos, X, y, plans, params, t, np.random.default_rng(seed), decision_index=2).model
+    if peak_in_reach(model, plan.x_star, y, pos, params):
+        assert plan.optimizer == "peak" and not plan.escaped and not plan.memory.exploring
+        assert plan.waypoint == leg_toward(plan.x_star, pos, params)
+    elif math.dist(literal, pos) >= params.sample_spacing:
         assert plan.waypoint == literal and plan.optimizer == "algorithm1" and not plan.escaped
         assert not plan.memory.exploring
     else:
         assert plan.escaped and plan.optimizer == "explore" and plan.memory.exploring
     assert plan.memory.recent[-1] == pos
+
+
+def leg_toward(point, position, params):
+    from swarm_mission.planning.optimize import project_into_disk
+
+    x = project_into_disk(np.asarray(point, float), np.asarray(position, float), params.reach, params.arena)[0]
+    return float(x[0]), float(x[1])
+
+
+def ring_around_a_peak():
+    """Case 1's arena sampled everywhere but within 0.35 m of a peak at its centre: the model knows
+    the top (σ ~1e-3) and predicts it well above every sample (a gain of ~0.26, the range ~0.73)."""
+    X = np.random.default_rng(0).uniform(0.0, 2.4, (120, 2))
+    X = X[np.linalg.norm(X - [1.2, 1.2], axis=1) > 0.35]
+    return X, np.exp(-((X - [1.2, 1.2]) ** 2).sum(1) / 0.5)
+
+
+@pytest.mark.parametrize("variant", ["bayes-swarm", "no-penalty"])
+def test_a_sure_peak_in_reach_gets_a_leg_straight_at_it(variant):
+    """x̄* 1.2 legs away, sure: a full leg at it (not a trap: the memory stays as it was); 1.6 legs
+    away it is out of reach and line 8 decides."""
+    X, y = ring_around_a_peak()
+    params = robust(case1_params(variant=variant))
+    near = (1.2 + 1.2 * params.reach, 1.2)
+    plan = decide(near, X, y, [], params, 30.0, np.random.default_rng(0), decision_index=2,
+                  memory=SearchMemory()).plan
+    assert math.dist(plan.x_star, (1.2, 1.2)) < 0.01
+    assert plan.optimizer == "peak" and not plan.escaped and not plan.memory.exploring
+    assert plan.waypoint == leg_toward(plan.x_star, near, params)
+    assert math.dist(plan.waypoint, near) == pytest.approx(params.reach)
+    far = (1.2 + 1.6 * params.reach, 1.2)
+    plan = decide(far, X, y, [], params, 30.0, np.random.default_rng(0), decision_index=2,
+                  memory=SearchMemory()).plan
+    assert plan.optimizer == "algorithm1"
+    assert plan.waypoint == plan_of(far, X, y, [], case1_params(variant=variant))
+
+
+@pytest.mark.parametrize("variant", ["explorative", "sync"])
+def test_variants_that_never_exploit_or_end_a_leg_short_get_no_peak_leg(variant):
+    X, y = ring_around_a_peak()
+    params = robust(case1_params(variant=variant))
+    near = (1.2 + 1.2 * params.reach, 1.2)
+    plan = decide(near, X, y, [], params, 30.0, np.random.default_rng(0), decision_index=2,
+                  memory=SearchMemory()).plan
+    assert plan.optimizer != "peak"
+
+
+def test_the_peak_is_in_reach_when_near_and_sure_of_a_gain():
+    """peak_in_reach: at most 1.5 legs away and a sample spacing at least, the predicted gain above
+    5 % of the samples' range and above 3 σ(x̄*)."""
+    from types import SimpleNamespace
+
+    params = case1_params()
+    y = np.array([0.0, 1.0])
+    position = (1.0, 1.0)
+
+    def model(mu, sd=0.001):
+        def predict(p, return_std=False):
+            mean = np.full(len(p), mu)
+            return (mean, np.full(len(p), sd)) if return_std else mean
+        return SimpleNamespace(predict=predict)
+
+    at = lambda legs: (1.0 + legs * params.reach, 1.0)  # noqa: E731
+    assert peak_in_reach(model(1.1), at(1.0), y, position, params)
+    assert peak_in_reach(model(1.1), at(1.49), y, position, params)
+    assert not peak_in_reach(model(1.1), at(1.51), y, position, params)  # out of reach
+    assert not peak_in_reach(model(1.1), (1.0 + 0.5 * params.sample_spacing, 1.0), y, position, params)  # here
+    assert not peak_in_reach(model(1.04), at(1.0), y, position, params)  # below 5 % of the range
+    assert not peak_in_reach(model(1.1, sd=0.04), at(1.0), y, position, params)  # a gain of 2.5 σ: unsure
+    assert peak_in_reach(model(1.1, sd=0.03), at(1.0), y, position, params)
+    assert not peak_in_reach(model(1.1), at(1.0), y, position, replace(params, variant="explorative"))
 
 
 @pytest.mark.parametrize("t", [10.0, 90.0])
