@@ -84,6 +84,25 @@ def test_experiment_tables_and_headlines_come_from_the_committed_results(name):
         assert sum(bool(m["found"]) for m in members) == round((cell.success or 0) * cell.missions)
 
 
+KERNEL_RECORDS = ("table1-robust.json", "table1-kernel-sandybridge.json", "table1-kernel-nehalem.json",
+                  "table1-kernel-prescott.json")
+
+
+def test_openblas_kernel_table_comes_from_the_committed_results():
+    """docs/experiments.md's table of Table 1's two Bayes-Swarm rows under forced OpenBLAS kernels quotes
+    each record's medians, with its command and commit."""
+    import json
+
+    text = (ROOT / "docs" / "experiments.md").read_text()
+    for name in KERNEL_RECORDS:
+        record = json.loads((ROOT / "docs" / "results" / name).read_text())
+        median = {(c["case"], c["row"]): c["tau_median"] for c in record["cells"]}
+        line = (f"| `{name}` | {median['case1', 'bayes-swarm']:.3f} / {median['case2', 'bayes-swarm']:.3f} | "
+                f"{median['case1', 'bayes-swarm/robust']:.3f} / {median['case2', 'bayes-swarm/robust']:.3f} |")
+        assert line in text, f"{name}: {line}"
+        assert f"`{record['command']}`" in text and record["commit"] in text
+
+
 def stall_escape_line(row: dict) -> str:
     """One row of docs/algorithm.md's stall-escape table, from docs/results/stall-escape.json."""
     def tau(value):

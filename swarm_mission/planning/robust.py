@@ -4,7 +4,8 @@ when it stops (docs/algorithm.md, "The optimizer", ``robust``).
 Algorithm 1's line 8 — one gradient solve from x̂₀, the best sample the robot knows — is a hill
 climb around the swarm's best sample: fast where the first bump the swarm finds leads to the
 source, and a trap where it is a local peak (every robot solves from the same x̂₀ and stays there).
-The rule keeps line 8 for every decision that is not in a trap and, for one that is, takes the
+The rule keeps line 8 for every decision that is not in a trap (but for the peak leg, which is not a
+trap's rule and needs no memory: ``planner.peak_in_reach``) and, for one that is, takes the
 paper's Bayes-Swarm-Explorative decision instead (α = 0 in Eq. mainObjectiveFunc: Σ·Γ, the
 uncertainty along the leg with the peers' plans pending, maximized by the global search): it flies
 the robot to where the swarm knows least, which is where an unseen source can be.
