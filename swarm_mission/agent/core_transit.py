@@ -75,7 +75,7 @@ class TransitRules:
     Reads ``settings``, ``mission``, ``tracker``, ``aim`` (a new waypoint's fallback: the target
     before it; ``targets`` writes it). Writes ``leg``,
     ``leg_speeds``, ``planning`` (the times), ``peers`` (expiry) and ``summary.waypoints`` /
-    ``waypoint_resends`` / ``escapes``. Sends through ``targets``, broadcasts through ``sharing``
+    ``waypoint_resends`` / ``escapes`` / ``peak_legs``. Sends through ``targets``, broadcasts through ``sharing``
     (``broadcast_own``), tells ``sequence`` of arrivals, plans and the clock; emits through ``fx``."""
 
     READS = ("settings", "mission", "tracker", "aim")
